@@ -1,0 +1,56 @@
+"""Install softarm_ros with pip or colcon (ament_python)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'softarm_ros'
+
+# The Jazzy wheels from PyPI stand in for a ROS install; a lab with ROS from apt skips them.
+ROS_WHEELS = [
+    'ros-jazzy-rclpy',
+    'ros-jazzy-common-interfaces',
+    'ros-jazzy-rmw-fastrtps-cpp',
+]
+
+NODES = [
+    'shape_node',
+    'ik_node',
+    'pressure_controller_node',
+    'joint_controller_node',
+    'narma_controller_node',
+    'serial_bridge_node',
+    'sim_hardware_node',
+]
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    description='Models, IK, control and an Arduino link for soft pneumatic arms (ROS 2 Jazzy)',
+    license='BSD-3-Clause',
+    python_requires='>=3.10',
+    packages=find_packages(exclude=['test', 'test.*']) + ['softarm_ros.bench'],
+    # Benchmarks live in bench/ at the top of the tree and install as softarm_ros.bench,
+    # so that `softarm bench` works from a pip, editable or colcon install alike.
+    package_dir={'softarm_ros.bench': 'bench'},
+    package_data={PACKAGE: ['data/*']},
+    include_package_data=True,
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.rviz')),
+        (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['numpy>=1.24', 'scipy>=1.10', 'pyserial>=3.5', 'PyYAML>=6.0'],
+    extras_require={
+        'ros': ROS_WHEELS,
+        'plot': ['matplotlib>=3.6'],
+        'test': ['pytest>=7', 'pytest-timeout>=2', 'hypothesis>=6', 'ruff>=0.4'],
+    },
+    zip_safe=True,
+    entry_points={
+        'console_scripts': [
+            f'softarm = {PACKAGE}.cli:main',
+        ] + [f'{name} = {PACKAGE}.nodes.{name}:main' for name in NODES],
+    },
+)

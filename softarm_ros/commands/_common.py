@@ -1,0 +1,71 @@
+"""Helpers shared by the ``softarm`` subcommands: profile flag, output as table or JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+
+def add_config(parser: argparse.ArgumentParser, default: str) -> None:
+    """Add ``--config PROFILE`` (a path, or a bare name of a profile in ``config/``)."""
+    parser.add_argument(
+        '--config', default=default, metavar='PROFILE',
+        help=f'robot profile YAML (path or name in config/; default: {default})')
+
+
+def add_json(parser: argparse.ArgumentParser) -> None:
+    """Add ``--json``: print one JSON object instead of a table."""
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+
+
+def to_jsonable(value: Any) -> Any:
+    """Convert numpy arrays and scalars (recursively) to plain JSON types; NaN -> null."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    return value
+
+
+def print_json(obj: dict[str, Any]) -> None:
+    """Print one JSON object on stdout."""
+    json.dump(to_jsonable(obj), sys.stdout)
+    sys.stdout.write('\n')
+
+
+def print_table(rows: Iterable[Sequence[Any]], header: Sequence[str] | None = None) -> None:
+    """Print rows as an aligned plain-text table; floats get 6 significant digits."""
+    def fmt(cell: Any) -> str:
+        if isinstance(cell, (float, np.floating)):
+            return f'{float(cell):.6g}'
+        return str(cell)
+
+    table = [[fmt(c) for c in row] for row in rows]
+    if header is not None:
+        table.insert(0, list(header))
+    if not table:
+        return
+    widths = [max(len(row[i]) for row in table if i < len(row)) for i in range(len(table[0]))]
+    for n, row in enumerate(table):
+        print('  '.join(cell.ljust(widths[i]) for i, cell in enumerate(row)).rstrip())
+        if header is not None and n == 0:
+            print('  '.join('-' * w for w in widths))
+
+
+def fail(message: str, status: int = 1) -> int:
+    """Print ``softarm: error: message`` on stderr and return ``status``."""
+    print(f'softarm: error: {message}', file=sys.stderr)
+    return status

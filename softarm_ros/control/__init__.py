@@ -1,0 +1,1 @@
+"""Controllers as plain classes: ``update(reference, measurement, dt) -> command``."""

@@ -1,0 +1,1 @@
+"""Wire protocol, serial transport and the simulated Arduino."""

@@ -1,0 +1,1 @@
+"""Thin rclpy nodes: parameters, topics, timers. The logic lives in the layers below."""

@@ -1,0 +1,72 @@
+"""Robot profiles: one YAML file per robot in ``config/`` serves the CLI, the models and bringup.
+
+A profile is a mapping whose top-level keys name sections, e.g. ``arm`` (planar arm of paper
+000), ``timoshenko``, ``planar_module``, ``joint``, ``extensor``, and ``bringup`` (which nodes
+to start and their parameters). All values are SI (m, N, Pa, rad, s) unless a key says otherwise.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+
+class ProfileError(ValueError):
+    """A profile file is missing, unreadable, or lacks a required section or key."""
+
+
+def config_dir() -> Path:
+    """Return the directory holding the shipped profiles.
+
+    Order: ``$SOFTARM_CONFIG_DIR``, ``config/`` of a source checkout, the ament share
+    directory of an installed package.
+    """
+    env = os.environ.get('SOFTARM_CONFIG_DIR')
+    if env:
+        return Path(env)
+    checkout = Path(__file__).resolve().parent.parent / 'config'
+    if checkout.is_dir():
+        return checkout
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory('softarm_ros')) / 'config'
+    except Exception:  # noqa: BLE001 - no ament index: fall back to the checkout path
+        return checkout
+
+
+def resolve(path: str | os.PathLike) -> Path:
+    """Find a profile by path, or by bare name in :func:`config_dir` (``.yaml`` optional)."""
+    candidate = Path(path)
+    if candidate.is_file():
+        return candidate
+    for name in (candidate.name, candidate.name + '.yaml'):
+        shipped = config_dir() / name
+        if shipped.is_file():
+            return shipped
+    raise ProfileError(f'profile not found: {path} (looked also in {config_dir()})')
+
+
+def load_profile(path: str | os.PathLike) -> dict[str, Any]:
+    """Load a YAML profile into a dict; raise :class:`ProfileError` with the reason."""
+    resolved = resolve(path)
+    try:
+        with open(resolved, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except yaml.YAMLError as exc:
+        raise ProfileError(f'{resolved}: not valid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ProfileError(f'{resolved}: a profile must be a mapping of sections')
+    data.setdefault('_path', str(resolved))
+    return data
+
+
+def section(profile: Mapping[str, Any], name: str) -> dict[str, Any]:
+    """Return one section of a profile or raise :class:`ProfileError` naming what is missing."""
+    if name not in profile or not isinstance(profile[name], Mapping):
+        where = profile.get('_path', 'profile')
+        raise ProfileError(f'{where}: has no "{name}" section')
+    return dict(profile[name])

@@ -1,0 +1,1 @@
+"""Seeded plants for closed-loop simulation: pneumatics, mechanics, sensors."""
