@@ -1,0 +1,213 @@
+"""Pneumatic plant: PWM-driven on/off (3/2-way) solenoid valves filling and venting chambers.
+
+Each chamber has one normally-closed 3/2 valve. Energised, it connects the supply to the
+chamber; de-energised (the *venting state*), it connects the chamber to the exhaust. A duty
+cycle d in 0..1 energises the valve for the first d·T of every PWM period T = 1/f.
+
+Physics (paper 002, section 4 and Fig. 11; documented in docs/models.md):
+
+* The spool does not switch instantly: the valve opening x in 0..1 moves towards the
+  commanded state at the rate 1 / ``switching_time`` (1.6 ms per paper 002, section 5). Pulses
+  shorter than the switching time never open the valve fully, which gives the low-duty dead
+  zone of Fig. 11a.
+* Mass flow through each path follows ISO 6358: Q = C · p_up · ψ(p_down / p_up) with sonic
+  conductance C [m³/(s·Pa)] (volumetric flow at standard reference conditions), critical
+  pressure ratio b, ψ = 1 below b (choked) and ψ = sqrt(1 − ((r − b)/(1 − b))²) above it; close
+  to r = 1 the curve is replaced by its chord (laminar region), which keeps the fixed-step
+  integration stable where ψ' would be infinite.
+* The chamber is isothermal with fixed volume V: dp/dt = p_ref · (Q_in − Q_out) / V.
+
+With inflow for d·T and outflow for (1 − d)·T of each period, the period-averaged steady
+pressure is a monotone, saturating function of duty, zero at d = 0 and the supply at d = 1.
+
+Pressures in and out of this module are gauge [Pa]; the flow law works on absolute ones.
+The integrator takes fixed steps of ``step`` seconds (default 0.25 ms: 133 steps per 30 Hz
+PWM period, 6 per valve switching time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+import numpy as np
+
+ATMOSPHERIC_PRESSURE = 101_325.0  # Pa, absolute
+REFERENCE_PRESSURE = 100_000.0  # Pa, ISO 8778 standard reference atmosphere (ANR)
+LAMINAR_PRESSURE_RATIO = 0.995  # above this r the flow function is linear in (1 - r)
+
+
+@dataclass(frozen=True)
+class PneumaticParams:
+    """Physical parameters of one valve + chamber (SI units, gauge pressures)."""
+
+    pwm_frequency: float = 30.0  # Hz, paper 002 section 4
+    switching_time: float = 1.6e-3  # s, paper 002 section 5
+    supply_pressure: float = 138e3  # Pa gauge (20 psi), paper 002 section 4
+    volume: float = 20e-6  # m^3, chamber plus tubing
+    inlet_conductance: float = 1.0e-9  # m^3/(s·Pa), ISO 6358 C of supply -> chamber
+    exhaust_conductance: float = 1.0e-9  # m^3/(s·Pa), ISO 6358 C of chamber -> exhaust
+    critical_pressure_ratio: float = 0.5  # ISO 6358 b
+    step: float = 2.5e-4  # s, fixed integration step
+
+    def __post_init__(self) -> None:
+        positive = ('pwm_frequency', 'switching_time', 'supply_pressure', 'volume',
+                    'inlet_conductance', 'exhaust_conductance', 'step')
+        for name in positive:
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f'{name} must be finite and > 0, got {value!r}')
+        if not 0.0 <= self.critical_pressure_ratio < LAMINAR_PRESSURE_RATIO:
+            raise ValueError('critical_pressure_ratio must be in [0, 0.995)')
+        if self.step > 0.1 / self.pwm_frequency:
+            raise ValueError(f'step {self.step} s must be well below the PWM period '
+                             f'(<= {0.1 / self.pwm_frequency:.4g} s)')
+
+    @property
+    def pwm_period(self) -> float:
+        """PWM period T = 1/f [s]."""
+        return 1.0 / self.pwm_frequency
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> 'PneumaticParams':
+        """Build from a mapping (a profile section); unknown keys raise ``ValueError``."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f'unknown pneumatic parameter(s) {unknown}; known: {sorted(known)}')
+        return cls(**{k: float(v) for k, v in data.items()})
+
+
+def flow_function(pressure_ratio: np.ndarray, critical_ratio: float) -> np.ndarray:
+    """ISO 6358 flow function ψ(r), r = p_down / p_up in [0, 1]; laminar chord near r = 1."""
+    r = np.clip(pressure_ratio, 0.0, 1.0)
+    b = critical_ratio
+    subsonic = np.sqrt(np.clip(1.0 - ((r - b) / (1.0 - b)) ** 2, 0.0, 1.0))
+    psi_laminar_edge = np.sqrt(1.0 - ((LAMINAR_PRESSURE_RATIO - b) / (1.0 - b)) ** 2)
+    laminar = psi_laminar_edge * (1.0 - r) / (1.0 - LAMINAR_PRESSURE_RATIO)
+    return np.where(r <= b, 1.0, np.where(r < LAMINAR_PRESSURE_RATIO, subsonic, laminar))
+
+
+def orifice_flow(p_up_abs: np.ndarray, p_down_abs: np.ndarray, conductance: np.ndarray,
+                 critical_ratio: float) -> np.ndarray:
+    """Signed ISO 6358 volumetric flow at reference conditions [m^3/s] from up to down.
+
+    Works for either flow direction: when ``p_down > p_up`` the flow is negative.
+    """
+    high = np.maximum(p_up_abs, p_down_abs)
+    low = np.minimum(p_up_abs, p_down_abs)
+    magnitude = conductance * high * flow_function(low / high, critical_ratio)
+    return np.where(p_up_abs >= p_down_abs, magnitude, -magnitude)
+
+
+class PneumaticPlant:
+    """N chambers, each fed by one PWM-driven 3/2 solenoid valve; fixed-step simulation.
+
+    Parameters
+    ----------
+    params : PneumaticParams
+        Shared valve/chamber parameters.
+    n_chambers : int
+        Number of chambers (one valve each).
+    seed : int or None
+        Seeds the per-chamber spread of the conductances (``conductance_spread``).
+    conductance_spread : float
+        Relative standard deviation of each chamber's conductances (0 = identical chambers);
+        draws are clipped to ±3 sigma so they stay positive.
+    """
+
+    def __init__(self, params: PneumaticParams | None = None, n_chambers: int = 1,
+                 seed: int | None = 0, conductance_spread: float = 0.0) -> None:
+        if n_chambers < 1:
+            raise ValueError(f'n_chambers must be >= 1, got {n_chambers}')
+        if not 0.0 <= conductance_spread < 0.3:
+            raise ValueError('conductance_spread must be in [0, 0.3)')
+        self.params = params or PneumaticParams()
+        self.n_chambers = int(n_chambers)
+        rng = np.random.default_rng(seed)
+        scale = 1.0 + conductance_spread * np.clip(rng.standard_normal((2, n_chambers)), -3, 3)
+        self._c_in = self.params.inlet_conductance * scale[0]
+        self._c_out = self.params.exhaust_conductance * scale[1]
+        self._steps_per_period = self.params.pwm_period / self.params.step
+        self.reset()
+
+    def reset(self) -> None:
+        """Time to zero, every chamber at atmosphere, every valve in the venting state."""
+        self._step_index = 0
+        self._p_abs = np.full(self.n_chambers, ATMOSPHERIC_PRESSURE)
+        self._opening = np.zeros(self.n_chambers)
+        self._duty = np.zeros(self.n_chambers)
+
+    @property
+    def time(self) -> float:
+        """Simulated time since reset [s]."""
+        return self._step_index * self.params.step
+
+    @property
+    def pressure(self) -> np.ndarray:
+        """Chamber gauge pressures [Pa], shape (n_chambers,) (a copy)."""
+        return self._p_abs - ATMOSPHERIC_PRESSURE
+
+    @property
+    def duty(self) -> np.ndarray:
+        """Commanded duty cycles 0..1, shape (n_chambers,) (a copy)."""
+        return self._duty.copy()
+
+    @property
+    def valve_opening(self) -> np.ndarray:
+        """Spool positions 0 (venting) .. 1 (supply), shape (n_chambers,) (a copy)."""
+        return self._opening.copy()
+
+    def set_duty(self, duty) -> None:
+        """Command duty cycles (one per chamber). Values are clipped to 0..1; NaN vents.
+
+        Raises ``ValueError`` for a wrong number of values (and changes nothing).
+        """
+        values = np.asarray(duty, dtype=float).reshape(-1)
+        if values.shape != (self.n_chambers,):
+            raise ValueError(f'expected {self.n_chambers} duty values, got {values.size}')
+        self._duty = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0)
+
+    def vent(self) -> None:
+        """Every valve to the venting state (duty 0) from now on."""
+        self._duty = np.zeros(self.n_chambers)
+
+    def advance(self, duration: float) -> np.ndarray:
+        """Integrate ``duration`` seconds (rounded to whole steps); return gauge pressures [Pa]."""
+        if not np.isfinite(duration) or duration < 0.0:
+            raise ValueError(f'duration must be finite and >= 0, got {duration!r}')
+        n_steps = int(round(duration / self.params.step))
+        p = self.params
+        supply_abs = p.supply_pressure + ATMOSPHERIC_PRESSURE
+        slew = p.step / p.switching_time  # opening change per step at full speed
+        gain = REFERENCE_PRESSURE * p.step / p.volume  # dp per (m^3/s ANR) per step
+        on_steps = self._duty * self._steps_per_period
+        for _ in range(n_steps):
+            phase_steps = self._step_index % self._steps_per_period
+            commanded = (phase_steps < on_steps).astype(float)
+            self._opening += np.clip(commanded - self._opening, -slew, slew)
+            q_in = orifice_flow(supply_abs, self._p_abs, self._c_in * self._opening,
+                                p.critical_pressure_ratio)
+            q_out = orifice_flow(self._p_abs, ATMOSPHERIC_PRESSURE,
+                                 self._c_out * (1.0 - self._opening),
+                                 p.critical_pressure_ratio)
+            self._p_abs = self._p_abs + gain * (q_in - q_out)
+            self._step_index += 1
+        return self.pressure
+
+    def steady_pressure(self, duty, settle: float = 3.0, average: float = 1.0) -> np.ndarray:
+        """Period-averaged steady pressure [Pa] for constant ``duty`` (from a fresh reset).
+
+        Simulates ``settle`` seconds, then averages over ``average`` seconds (whole PWM
+        periods). Resets the plant.
+        """
+        self.reset()
+        self.set_duty(duty)
+        self.advance(settle)
+        periods = max(1, int(round(average * self.params.pwm_frequency)))
+        samples_per_period = 16
+        acc = np.zeros(self.n_chambers)
+        for _ in range(periods * samples_per_period):
+            acc += self.advance(self.params.pwm_period / samples_per_period)
+        self.reset()
+        return acc / (periods * samples_per_period)
