@@ -45,12 +45,10 @@ FAULT_WATCHDOG = 1  # value: ms since the last valid frame
 FAULT_OVERPRESSURE = 2  # channel: chamber, value: pressure [Pa]
 FAULT_BAD_COMMAND = 3  # value: the number of duties received (board expects n_valves)
 FAULT_CONFIG_REJECTED = 4  # value: index of the first invalid Config field
-FAULT_UNKNOWN_TYPE = 5  # value: the message type
-FAULT_HW_WATCHDOG_RESET = 6  # the AVR watchdog reset the board (sent once at boot)
+FAULT_HW_WATCHDOG_RESET = 6  # the AVR watchdog reset the board (once at boot); 5 is reserved
 FAULT_TEST = 7  # a test-only fault injected on request (firmware built with TEST_COMMANDS)
 FAULT_NAMES = {FAULT_WATCHDOG: 'host watchdog', FAULT_OVERPRESSURE: 'over-pressure',
                FAULT_BAD_COMMAND: 'bad command', FAULT_CONFIG_REJECTED: 'config rejected',
-               FAULT_UNKNOWN_TYPE: 'unknown message type',
                FAULT_HW_WATCHDOG_RESET: 'hardware watchdog reset', FAULT_TEST: 'test fault'}
 
 

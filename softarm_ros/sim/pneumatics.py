@@ -27,7 +27,7 @@ PWM period, 6 per valve switching time).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
@@ -167,6 +167,15 @@ class PneumaticPlant:
         if values.shape != (self.n_chambers,):
             raise ValueError(f'expected {self.n_chambers} duty values, got {values.size}')
         self._duty = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0)
+
+    def set_pwm_frequency(self, frequency: float) -> None:
+        """Change the PWM frequency [Hz] from now on (the board's Config message does this).
+
+        Raises ``ValueError`` (changing nothing) where :class:`PneumaticParams` would.
+        """
+        params = replace(self.params, pwm_frequency=float(frequency))
+        self.params = params
+        self._steps_per_period = params.pwm_period / params.step
 
     def vent(self) -> None:
         """Every valve to the venting state (duty 0) from now on."""
