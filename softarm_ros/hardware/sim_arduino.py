@@ -9,7 +9,7 @@ rules are those of ``firmware/src/valve_board.c`` (docs/protocol.md, "Board beha
 * every valid host frame feeds the host watchdog and asks for a report; none within
   ``watchdog_ms`` -> every valve vents, one FAULT_WATCHDOG, flag FLAG_WATCHDOG;
 * a chamber above its ``max_pressure`` vents (FAULT_OVERPRESSURE once) until it falls below
-  90 % of the limit; commands for it are overridden meanwhile;
+  90 % of the limit (integer Pa, floor(9 * limit / 10)); commands for it are overridden meanwhile;
 * Vent vents everything until the next ValveCommand; a ValveCommand of the wrong length is
   refused with FAULT_BAD_COMMAND; a bad Config with FAULT_CONFIG_REJECTED;
 * a report goes out when one is asked for (or the report period has passed) and the
@@ -49,7 +49,6 @@ ADC_MAX = 1023  # 10-bit ADC full scale count
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
 LOOP_PERIOD = 0.001  # s, the board's main-loop pass (the firmware's is shorter)
 MAX_CATCH_UP = 0.05  # s of plant time simulated at most per pass
-OVERPRESSURE_RELEASE = 0.9  # fraction of max_pressure below which a vented chamber re-arms
 RESET_POWER_ON = 0x01  # MCUSR PORF
 RESET_WATCHDOG = 0x08  # MCUSR WDRF
 
@@ -374,7 +373,7 @@ class SimArduino:
                 changed = True
                 self._fault(p.FAULT_OVERPRESSURE, now, channel=i, value=int(pa))
                 self._event('vent', reason='overpressure', chamber=i)
-            elif s.overpressure & bit and pa < OVERPRESSURE_RELEASE * limit:
+            elif s.overpressure & bit and pa < int(limit) * 9 // 10:  # firmware: integer 90 %
                 s.overpressure &= ~bit
                 changed = True
                 self._event('overpressure_cleared', chamber=i)

@@ -1,0 +1,301 @@
+"""Serial transport to the valve board: pyserial, one I/O thread, handshake and reconnect.
+
+:class:`SerialTransport` owns the port. Its I/O thread opens the device (``exclusive=True``, so
+a second process cannot open it while we hold it), sends HELLO requests until the board
+answers instead of sleeping through the reset that opening an Arduino's port causes, checks
+the protocol version, then reads frames and hands each message to ``on_message``. When the
+device disappears (read or write fails, the path vanishes) it closes the port and retries
+with exponential backoff, re-finding the device each time by USB serial number (if given) or by
+its path, which may be a ``/dev/serial/by-id/...`` or any other symlink.
+
+Writes (:meth:`send`) come from any thread and never block longer than ``write_timeout``.
+Link statistics: frames, decoder errors by reason, board sequence gaps, round-trip times of
+host frames (time from sending a frame to the first sensor report that acknowledges it).
+No ROS here; the serial bridge node wraps it.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import serial
+from serial.tools import list_ports
+
+from softarm_ros.hardware import protocol as p
+
+DISCONNECTED = 'disconnected'
+HANDSHAKE = 'handshake'
+CONNECTED = 'connected'
+INCOMPATIBLE = 'incompatible'
+STOPPED = 'stopped'
+
+
+@dataclass
+class LinkStats:
+    """Counters of one transport (monotonic over reconnects)."""
+
+    frames_rx: int = 0
+    frames_tx: int = 0
+    decode_errors: int = 0  # frames dropped by the host decoder (CRC, COBS, length, ...)
+    error_counts: dict = field(default_factory=lambda: dict.fromkeys(p.ERROR_REASONS, 0))
+    seq_gaps: int = 0  # board frames missed, from sequence numbers
+    board_rx_errors: int = 0  # host frames the board dropped (from its reports, unwrapped)
+    board_rx_gaps: int = 0
+    reconnects: int = 0
+    write_failures: int = 0
+    rtt: deque = field(default_factory=lambda: deque(maxlen=1000))  # s
+
+
+def find_device(port: str, serial_number: str = '') -> str | None:
+    """The device path to open: the port whose USB serial number matches, else ``port``.
+
+    Returns None when a serial number is configured and no port has it, or when ``port`` does
+    not exist (a dangling symlink counts as missing).
+    """
+    if serial_number:
+        for info in list_ports.comports():
+            if info.serial_number == serial_number:
+                return info.device
+        return None
+    return port if os.path.exists(port) else None
+
+
+class SerialTransport:
+    """Framed link to the board over pyserial, with a reader thread and reconnect.
+
+    Parameters
+    ----------
+    port : str
+        Device path or symlink (``/dev/ttyACM0``, ``/dev/serial/by-id/...``, a sim's link).
+    baud : int
+        Bit rate [bit/s].
+    serial_number : str
+        If not empty, find the device by its USB serial number instead of ``port``.
+    on_message : callable(message, t_monotonic)
+        Called from the I/O thread for every valid board message.
+    on_state : callable(state, detail)
+        Called from the I/O thread when the link state changes.
+    read_timeout, write_timeout : float
+        pyserial timeouts [s].
+    handshake_timeout : float
+        Time [s] to wait for HELLO after opening before trying again (an Arduino's bootloader
+        takes about 1–2 s after the reset that opening the port causes).
+    hello_interval : float
+        Period [s] of HELLO requests during the handshake.
+    backoff : (float, float)
+        First and largest wait [s] between reconnect attempts (doubling in between).
+    """
+
+    def __init__(self, port: str, baud: int = 115200, serial_number: str = '',
+                 on_message: Callable | None = None, on_state: Callable | None = None,
+                 read_timeout: float = 0.02, write_timeout: float = 0.1,
+                 handshake_timeout: float = 3.0, hello_interval: float = 0.25,
+                 backoff: tuple[float, float] = (0.1, 1.0)) -> None:
+        self.port = port
+        self.baud = int(baud)
+        self.serial_number = serial_number
+        self.on_message = on_message
+        self.on_state = on_state
+        self.read_timeout = read_timeout
+        self.write_timeout = write_timeout
+        self.handshake_timeout = handshake_timeout
+        self.hello_interval = hello_interval
+        self.backoff = backoff
+        self.stats = LinkStats()
+        self.state = DISCONNECTED
+        self.detail = 'not started'
+        self.hello: p.Hello | None = None
+        self.device: str | None = None
+        self.last_rx = 0.0  # monotonic time of the last valid board frame
+        self._serial: serial.Serial | None = None
+        self._decoder = p.FrameDecoder()
+        self._write_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._broken = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._tx_seq = 0
+        self._sent: dict[int, float] = {}
+        self._board_seq: int | None = None
+        self._board_errors_seen: int | None = None
+        self._board_gaps_seen: int | None = None
+
+    # --- control -------------------------------------------------------------------------------
+
+    def start(self) -> 'SerialTransport':
+        """Start the I/O thread (it connects, handshakes and reconnects on its own)."""
+        if self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name='serial-io', daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the I/O thread and close the port."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+        self._close()
+        self._set_state(STOPPED, 'stopped')
+
+    @property
+    def connected(self) -> bool:
+        """True after a valid HELLO of the right protocol version, until the link breaks."""
+        return self.state == CONNECTED
+
+    def wait_connected(self, timeout: float) -> bool:
+        """Block up to ``timeout`` [s] for the handshake; True if connected."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not self._stop.is_set():
+            if self.connected:
+                return True
+            time.sleep(0.005)
+        return self.connected
+
+    def send(self, message) -> bool:
+        """Send one message with the next sequence number; False if not sent (no link)."""
+        with self._write_lock:
+            ser = self._serial
+            if ser is None:
+                return False
+            seq = self._tx_seq
+            wire = p.encode(message, seq=seq)
+            try:
+                ser.write(wire)
+            except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+                self.stats.write_failures += 1
+                self.detail = f'write failed: {exc}'
+                self._broken.set()
+                return False
+            self._tx_seq = (seq + 1) % 256
+            self._sent[seq] = time.monotonic()
+            self.stats.frames_tx += 1
+            return True
+
+    # --- I/O thread ----------------------------------------------------------------------------
+
+    def _set_state(self, state: str, detail: str) -> None:
+        changed = state != self.state
+        self.state, self.detail = state, detail
+        if changed and self.on_state is not None:
+            self.on_state(state, detail)
+
+    def _close(self) -> None:
+        with self._write_lock:
+            ser, self._serial = self._serial, None
+        if ser is not None:
+            try:
+                ser.close()
+            except (serial.SerialException, OSError):
+                pass
+
+    def _open(self) -> bool:
+        device = find_device(self.port, self.serial_number)
+        if device is None:
+            what = f'serial number {self.serial_number}' if self.serial_number else self.port
+            self._set_state(DISCONNECTED, f'device not found: {what}')
+            return False
+        try:
+            ser = serial.Serial(device, self.baud, timeout=self.read_timeout,
+                                write_timeout=self.write_timeout, exclusive=True)
+            ser.reset_input_buffer()
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self._set_state(DISCONNECTED, f'cannot open {device}: {exc}')
+            return False
+        self.device = device
+        self._decoder.reset()
+        self._board_seq = None
+        self._broken.clear()
+        with self._write_lock:
+            self._serial = ser
+            self._sent.clear()
+        self._set_state(HANDSHAKE, f'opened {device}, waiting for HELLO')
+        return True
+
+    def _run(self) -> None:
+        wait = self.backoff[0]
+        first = True
+        while not self._stop.is_set():
+            if self._serial is None:
+                if not first:
+                    self.stats.reconnects += 1
+                if not self._open():
+                    self._stop.wait(wait)
+                    wait = min(wait * 2.0, self.backoff[1])
+                    first = False
+                    continue
+                first = False
+                opened = time.monotonic()
+                last_request = -1.0
+            ser = self._serial
+            try:
+                data = ser.read(max(1, ser.in_waiting))
+            except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+                self._close()
+                self._set_state(DISCONNECTED, f'link lost: {exc}')
+                continue
+            now = time.monotonic()
+            if data:
+                self._receive(data, now)
+            if self._broken.is_set():
+                self._close()
+                self._set_state(DISCONNECTED, self.detail)
+                continue
+            if self.state == HANDSHAKE:
+                if now - opened > self.handshake_timeout:
+                    self._close()
+                    self._set_state(DISCONNECTED, 'no HELLO from the board')
+                    self._stop.wait(wait)
+                    wait = min(wait * 2.0, self.backoff[1])
+                elif now - last_request >= self.hello_interval:
+                    last_request = now
+                    self.send(p.HelloRequest())
+            elif self.state == INCOMPATIBLE:
+                self._close()
+                self._stop.wait(self.backoff[1])
+            else:
+                wait = self.backoff[0]
+
+    def _receive(self, data: bytes, now: float) -> None:
+        before = self._decoder.errors
+        messages = self._decoder.feed(data)
+        stats = self.stats
+        stats.decode_errors += self._decoder.errors - before
+        stats.error_counts = dict(self._decoder.error_counts)
+        for message in messages:
+            stats.frames_rx += 1
+            self.last_rx = now
+            if isinstance(message, p.Hello):
+                self._board_seq = message.seq  # the board may have rebooted: seq restarts
+                self._board_errors_seen = self._board_gaps_seen = None
+                self.hello = message
+                if message.protocol_version != p.PROTOCOL_VERSION:
+                    self._set_state(INCOMPATIBLE, f'board speaks protocol '
+                                    f'{message.protocol_version}, host {p.PROTOCOL_VERSION}')
+                elif self.state != CONNECTED:
+                    self._set_state(CONNECTED, f'{message.name} on {self.device}')
+            else:
+                stats.seq_gaps += p.seq_gap(self._board_seq, message.seq)
+                self._board_seq = message.seq
+            if isinstance(message, p.SensorReport):
+                self._account_report(message, now)
+            if self.on_message is not None and self.state == CONNECTED:
+                self.on_message(message, now)
+
+    def _account_report(self, report: p.SensorReport, now: float) -> None:
+        sent = self._sent.pop(report.ack_seq, None)
+        if sent is not None:
+            self.stats.rtt.append(now - sent)
+        stale = [s for s, t in self._sent.items() if now - t > 1.0]
+        for s in stale:
+            del self._sent[s]
+        # the board's 16-bit counters wrap; accumulate their increments
+        if self._board_errors_seen is not None:
+            self.stats.board_rx_errors += (report.rx_errors - self._board_errors_seen) & 0xFFFF
+            self.stats.board_rx_gaps += (report.rx_gaps - self._board_gaps_seen) & 0xFFFF
+        self._board_errors_seen, self._board_gaps_seen = report.rx_errors, report.rx_gaps

@@ -1,0 +1,456 @@
+"""serial_bridge_node: the ROS side of the valve board (lifecycle node).
+
+Topics and services (relative to the namespace, default ``/softarm``):
+
+* ``valve_command`` (std_msgs/Float64MultiArray, in): duty 0..1 per valve, clamped to the
+  read-only ``max_duty`` (NaN -> 0, the venting state) and forwarded to the board;
+* ``pressure`` (std_msgs/Float64MultiArray, out): measured gauge pressure per chamber [Pa];
+* ``joint_states`` (sensor_msgs/JointState, out): encoder angles [rad] (``joint_names``);
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): link state, CRC errors, sequence gaps,
+  round-trip time, board faults; ERROR while the link is down or silent;
+* ``vent`` (std_srvs/Trigger): every valve to the venting state now.
+
+Lifecycle (ros2_control style): configure opens the port and waits for the board's HELLO
+(with the protocol version check), activate sends the board configuration (PWM frequency,
+watchdog, per-chamber ``max_pressure``) and starts forwarding commands, deactivate vents,
+cleanup and shutdown vent and close. With ``autostart`` (default) the node configures and
+activates itself. The link logic lives in :mod:`softarm_ros.hardware.transport`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import Node as LifecycleNode
+from rclpy.lifecycle import State, TransitionCallbackReturn
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from softarm_ros.hardware import protocol as p
+from softarm_ros.hardware.board import (PROTOCOL_PWM_RANGE, PROTOCOL_REPORT_RANGE,
+                                        PROTOCOL_WATCHDOG_RANGE, HardwareParams)
+from softarm_ros.hardware.transport import CONNECTED, SerialTransport
+
+NODE_NAME = 'serial_bridge'
+DEFAULT_NAMESPACE = '/softarm'
+HOUSEKEEPING_PERIOD = 0.01  # s: heartbeat, silence and diagnostics checks
+COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Measurements go out RELIABLE (depth 10): a reliable publisher matches both reliable and
+# best-effort (qos_profile_sensor_data) subscribers.
+STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+RTT_WINDOW = 200  # round trips in the diagnostics' median / p99
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+def _range(low: float, high: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+
+
+class SerialBridgeNode(LifecycleNode):
+    """Lifecycle node bridging ``valve_command``/``pressure``/``joint_states`` to the board."""
+
+    def __init__(self, **kwargs) -> None:
+        kwargs.setdefault('namespace', DEFAULT_NAMESPACE)
+        super().__init__(NODE_NAME, **kwargs)
+        defaults = self._profile_defaults()
+        self._declare(defaults)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self._lock = threading.Lock()
+        self._transport: SerialTransport | None = None
+        self._active = False
+        self._hello: p.Hello | None = None
+        self._config_sent: p.Config | None = None
+        self._config_ok: bool | None = None
+        self._last_report: p.SensorReport | None = None
+        self._last_fault: p.Fault | None = None
+        self._faults = 0
+        self._rejected_commands = 0
+        self._last_tx = 0.0
+        self._last_diag = 0.0
+        self._last_level = None
+        self._diag_dirty = True
+        self._reported_errors = (0, 0, 0)
+        self._pressure_pub = None
+        self._joint_pub = None
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._vent_srv = self.create_service(Trigger, 'vent', self._on_vent)
+        self._command_sub = self.create_subscription(
+            Float64MultiArray, 'valve_command', self._on_command, COMMAND_QOS)
+        self._timer = self.create_timer(HOUSEKEEPING_PERIOD, self._housekeeping)
+
+    # --- parameters ----------------------------------------------------------------------------
+
+    def _profile_defaults(self) -> HardwareParams:
+        self.declare_parameter('profile', '', ParameterDescriptor(
+            description='robot profile whose hardware section gives the defaults below',
+            read_only=True))
+        path = self.get_parameter('profile').value
+        if not path:
+            return HardwareParams()
+        from softarm_ros.profile import load_profile, section
+
+        return HardwareParams.from_dict(section(load_profile(path), 'hardware'))
+
+    def _declare(self, hw: HardwareParams) -> None:
+        def declare(name, value, description, read_only=False, floating=None, integer=None):
+            descriptor = ParameterDescriptor(description=description, read_only=read_only)
+            if floating is not None:
+                descriptor.floating_point_range = _range(*floating)
+            if integer is not None:
+                descriptor.integer_range = [IntegerRange(from_value=integer[0],
+                                                         to_value=integer[1], step=1)]
+            self.declare_parameter(name, value, descriptor)
+
+        declare('port', '/dev/ttyACM0', 'serial device or symlink (e.g. /dev/serial/by-id/...)',
+                read_only=True)
+        declare('serial_number', '', 'USB serial number to find the board by (overrides port)',
+                read_only=True)
+        declare('baud', hw.baud, 'bit rate [bit/s]', read_only=True, integer=(1200, 2_000_000))
+        declare('valves', hw.valves, 'valves the board must have', read_only=True,
+                integer=(1, p.MAX_CHANNELS))
+        declare('max_duty', [float(hw.max_duty)] * hw.valves,
+                'safety limit: largest duty per valve (0..1), one value or one per valve',
+                read_only=True)
+        declare('max_pressure', [float(v) for v in hw.max_pressure],
+                'safety limit sent to the board: chamber vents above this [Pa] (one per sensor)',
+                read_only=True)
+        declare('pwm_frequency', hw.pwm_frequency, 'valve PWM frequency [Hz]', read_only=True,
+                floating=PROTOCOL_PWM_RANGE)
+        declare('watchdog', hw.watchdog, 'board vents after this long without a frame [s]',
+                read_only=True, floating=PROTOCOL_WATCHDOG_RANGE)
+        declare('report_period', hw.report_period, 'board report period when idle [s]',
+                read_only=True, floating=PROTOCOL_REPORT_RANGE)
+        declare('heartbeat_period', 0.05, 'heartbeat when no command was sent for this long [s]',
+                floating=(0.005, 2.0))
+        declare('link_timeout', 0.25, 'no board frame for this long -> diagnostics ERROR [s]',
+                floating=(0.01, 10.0))
+        declare('connect_timeout', 5.0, 'configure waits this long for the board HELLO [s]',
+                floating=(0.1, 60.0))
+        declare('diagnostic_period', 0.5, 'period of /diagnostics [s]', floating=(0.05, 10.0))
+        declare('joint_names', ['encoder_1', 'encoder_2'][:max(hw.encoders, 1)],
+                'joint_states names, one per encoder')
+        declare('encoder_counts_per_revolution', hw.encoder_counts_per_revolution,
+                'encoder counts per turn', read_only=True, integer=(1, 1 << 30))
+        declare('autostart', True, 'configure and activate at startup', read_only=True)
+        self._check_limits()
+
+    def _check_limits(self) -> None:
+        valves = self.get_parameter('valves').value
+        max_duty = list(self.get_parameter('max_duty').value)
+        if len(max_duty) not in (1, valves) or not all(0.0 <= d <= 1.0 for d in max_duty):
+            raise ValueError(f'max_duty needs 1 or {valves} values in 0..1, got {max_duty}')
+        self._max_duty = np.broadcast_to(np.asarray(max_duty, float), (valves,)).copy()
+        watchdog = self.get_parameter('watchdog').value
+        if self.get_parameter('heartbeat_period').value > watchdog / 2.0:
+            raise ValueError('heartbeat_period must be at most half the watchdog')
+
+    def _validate_parameters(self, params) -> SetParametersResult:
+        """Reject inconsistent changes (no side effects; read-only ones rclpy refuses)."""
+        watchdog = self.get_parameter('watchdog').value
+        for param in params:
+            if param.name == 'heartbeat_period' and param.value > watchdog / 2.0:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'heartbeat_period must be <= watchdog/2 = {watchdog / 2.0} s')
+            if param.name == 'joint_names' and not all(isinstance(n, str) and n
+                                                       for n in param.value):
+                return SetParametersResult(successful=False,
+                                           reason='joint_names must be non-empty strings')
+        return SetParametersResult(successful=True)
+
+    def _hardware_config(self) -> p.Config:
+        return p.Config(pwm_frequency=self.get_parameter('pwm_frequency').value,
+                        watchdog_ms=int(round(self.get_parameter('watchdog').value * 1000)),
+                        report_period_ms=int(round(self.get_parameter('report_period').value
+                                                   * 1000)),
+                        max_pressure=tuple(float(round(v)) for v in
+                                           self.get_parameter('max_pressure').value))
+
+    # --- lifecycle -----------------------------------------------------------------------------
+
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        """Open the port and wait for the board's HELLO."""
+        self._pressure_pub = self.create_lifecycle_publisher(Float64MultiArray, 'pressure',
+                                                             STATE_QOS)
+        self._joint_pub = self.create_lifecycle_publisher(JointState, 'joint_states', STATE_QOS)
+        transport = SerialTransport(
+            self.get_parameter('port').value, baud=self.get_parameter('baud').value,
+            serial_number=self.get_parameter('serial_number').value,
+            on_message=self._on_board_message, on_state=self._on_link_state)
+        self._transport = transport.start()
+        timeout = self.get_parameter('connect_timeout').value
+        if not transport.wait_connected(timeout):
+            self.get_logger().error(f'no board on {transport.port} within {timeout} s: '
+                                    f'{transport.detail}')
+            transport.stop()
+            self._transport = None
+            self._destroy_publishers()
+            return TransitionCallbackReturn.FAILURE
+        hello = transport.hello
+        valves = self.get_parameter('valves').value
+        if hello.n_valves != valves:
+            self.get_logger().error(f'board {hello.name} has {hello.n_valves} valves, '
+                                    f'parameter valves = {valves}')
+            transport.stop()
+            self._transport = None
+            self._destroy_publishers()
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(f'board {hello.name} firmware '
+                               f'{".".join(map(str, hello.firmware_version))} protocol '
+                               f'{hello.protocol_version}: {hello.n_valves} valves, '
+                               f'{hello.n_sensors} sensors, {hello.pwm_frequency:g} Hz PWM')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        """Send the board configuration, start forwarding commands (the board stays vented
+        until the first command: command = measured state = vented)."""
+        self._send_config()
+        self._active = True
+        self._diag_dirty = True
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        """Vent and stop forwarding."""
+        self._active = False
+        self.vent()
+        self._diag_dirty = True
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        """Vent and close the port."""
+        self.close()
+        self._destroy_publishers()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        """Vent and close the port."""
+        self.close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: State) -> TransitionCallbackReturn:
+        """Vent and close; the node can be configured again."""
+        self.close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _destroy_publishers(self) -> None:
+        for pub in (self._pressure_pub, self._joint_pub):
+            if pub is not None:
+                self.destroy_lifecycle_publisher(pub)
+        self._pressure_pub = self._joint_pub = None
+
+    def vent(self) -> bool:
+        """Every valve to the venting state now; True if the board was told."""
+        transport = self._transport
+        if transport is None or not transport.connected:
+            return False
+        sent = transport.send(p.Vent())
+        self._last_tx = time.monotonic()
+        return sent
+
+    def close(self) -> None:
+        """Vent (if the link is up) and close the port. Safe to call more than once."""
+        self._active = False
+        transport, self._transport = self._transport, None
+        if transport is not None:
+            if transport.connected:
+                transport.send(p.Vent())
+            transport.stop()
+
+    # --- host -> board -------------------------------------------------------------------------
+
+    def _send_config(self) -> None:
+        transport = self._transport
+        if transport is None:
+            return
+        config = self._hardware_config()
+        self._config_sent, self._config_ok = config, None
+        transport.send(config)
+        self._last_tx = time.monotonic()
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        transport = self._transport
+        if not self._active or transport is None or not transport.connected:
+            return
+        duties = np.asarray(msg.data, dtype=float)
+        if duties.shape != self._max_duty.shape:
+            self._rejected_commands += 1
+            self.get_logger().warning(
+                f'valve_command has {duties.size} values, the board has '
+                f'{self._max_duty.size} valves; ignored', throttle_duration_sec=1.0)
+            return
+        duties = np.clip(np.nan_to_num(duties, nan=0.0, posinf=0.0, neginf=0.0), 0.0,
+                         self._max_duty)
+        transport.send(p.ValveCommand(duties=tuple(duties)))
+        self._last_tx = time.monotonic()
+
+    def _on_vent(self, request, response):
+        response.success = self.vent()
+        response.message = 'vented' if response.success else 'no link to the board'
+        return response
+
+    # --- board -> host (I/O thread) ------------------------------------------------------------
+
+    def _on_link_state(self, state: str, detail: str) -> None:
+        self._diag_dirty = True
+
+    def _on_board_message(self, message, t: float) -> None:
+        if isinstance(message, p.SensorReport):
+            self._last_report = message
+            if self._active:
+                self._publish_report(message)
+        elif isinstance(message, p.Hello):
+            self._hello = message
+            if self._active:  # the board rebooted: configure it again
+                self.get_logger().warning(f'board {message.name} restarted '
+                                          f'(reset cause 0x{message.reset_cause:02x})')
+                self._send_config()
+        elif isinstance(message, p.ConfigReport):
+            sent = self._config_sent
+            self._config_ok = sent is not None and (
+                p.encode(p.Config(**_config_fields(message)))
+                == p.encode(p.Config(**_config_fields(sent))))
+            if not self._config_ok:
+                self.get_logger().error(f'board applied {message}, asked for {sent}')
+            self._diag_dirty = True
+        elif isinstance(message, p.Fault):
+            self._faults += 1
+            self._last_fault = message
+            if message.code == p.FAULT_CONFIG_REJECTED:
+                self._config_ok = False
+            self.get_logger().warning(f'board fault: {message.description} channel '
+                                      f'{message.channel} value {message.value}',
+                                      throttle_duration_sec=1.0)
+            self._diag_dirty = True
+
+    def _publish_report(self, report: p.SensorReport) -> None:
+        stamp = self.get_clock().now().to_msg()
+        pressure = Float64MultiArray()
+        pressure.data = [float(v) for v in report.pressures]
+        pub = self._pressure_pub
+        if pub is not None:
+            pub.publish(pressure)
+        if report.encoder_counts and self._joint_pub is not None:
+            cpr = self.get_parameter('encoder_counts_per_revolution').value
+            joint = JointState()
+            joint.header.stamp = stamp
+            names = list(self.get_parameter('joint_names').value)
+            joint.name = names[:len(report.encoder_counts)]
+            joint.position = [c * 2.0 * math.pi / cpr
+                              for c in report.encoder_counts][:len(joint.name)]
+            self._joint_pub.publish(joint)
+
+    # --- housekeeping --------------------------------------------------------------------------
+
+    def _housekeeping(self) -> None:
+        transport = self._transport
+        now = time.monotonic()
+        if transport is not None and transport.connected:
+            if now - self._last_tx >= self.get_parameter('heartbeat_period').value:
+                transport.send(p.Heartbeat())
+                self._last_tx = now
+        level, message = self._link_level(now)
+        if (level != self._last_level or self._diag_dirty
+                or now - self._last_diag >= self.get_parameter('diagnostic_period').value):
+            self._publish_diagnostics(level, message, now)
+
+    def _link_level(self, now: float) -> tuple[bytes, str]:
+        transport = self._transport
+        if transport is None:
+            return ERROR, 'not configured'
+        if transport.state != CONNECTED:
+            return ERROR, f'link {transport.state}: {transport.detail}'
+        silent = now - transport.last_rx
+        if silent > self.get_parameter('link_timeout').value:
+            return ERROR, f'board silent for {silent:.3f} s'
+        if self._config_ok is False:
+            return ERROR, 'board rejected or misapplied the configuration'
+        report = self._last_report
+        if report is not None and report.flags & p.FLAG_OVERPRESSURE:
+            return WARN, f'over-pressure venting (chambers mask 0x{report.overpressure_mask:02x})'
+        if report is not None and self._active and report.flags & p.FLAG_WATCHDOG:
+            return WARN, 'board watchdog tripped: valves venting'
+        stats = transport.stats
+        errors = (stats.decode_errors, stats.seq_gaps, stats.board_rx_errors)
+        if errors != self._reported_errors:
+            return WARN, 'link errors since the last report'
+        return OK, 'link up' if self._active else 'link up, inactive (valves vented)'
+
+    def _publish_diagnostics(self, level: bytes, message: str, now: float) -> None:
+        transport = self._transport
+        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: serial link',
+                                  message=message)
+        values = {'active': self._active, 'faults': self._faults,
+                  'rejected_commands': self._rejected_commands}
+        if transport is not None:
+            stats = transport.stats
+            rtt = np.asarray(list(stats.rtt)[-RTT_WINDOW:])
+            values.update({
+                'port': transport.port, 'device': transport.device or '',
+                'state': transport.state, 'frames_rx': stats.frames_rx,
+                'frames_tx': stats.frames_tx, 'crc_errors': stats.error_counts['crc'],
+                'decode_errors': stats.decode_errors, 'seq_gaps': stats.seq_gaps,
+                'board_rx_errors': stats.board_rx_errors, 'board_rx_gaps': stats.board_rx_gaps,
+                'reconnects': stats.reconnects, 'write_failures': stats.write_failures,
+                'rtt_median_ms': float(np.median(rtt) * 1e3) if rtt.size else float('nan'),
+                'rtt_p99_ms': float(np.percentile(rtt, 99) * 1e3) if rtt.size else float('nan'),
+            })
+            self._reported_errors = (stats.decode_errors, stats.seq_gaps, stats.board_rx_errors)
+            hello = transport.hello
+            if hello is not None:
+                status.hardware_id = f'{hello.name}@{transport.device}'
+                values.update({'board': hello.name, 'protocol': hello.protocol_version,
+                               'firmware': '.'.join(map(str, hello.firmware_version))})
+        report = self._last_report
+        if report is not None:
+            values.update({'board_flags': report.flags,
+                           'overpressure_mask': report.overpressure_mask})
+        if self._last_fault is not None:
+            values['last_fault'] = self._last_fault.description
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+        self._last_diag, self._last_level, self._diag_dirty = now, level, False
+
+
+def _config_fields(config: p.Config) -> dict:
+    return {k: v for k, v in p.message_fields(config).items() if k != 'seq'}
+
+
+def autostart(node: SerialBridgeNode) -> bool:
+    """Configure and activate ``node``; True if it ends up active."""
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        return False
+    return node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+
+
+def main(args=None) -> None:
+    """Console script ``serial_bridge_node`` (ros2 run softarm_ros serial_bridge_node)."""
+    rclpy.init(args=args)
+    node = SerialBridgeNode()
+    try:
+        if node.get_parameter('autostart').value and not autostart(node):
+            node.get_logger().error('could not configure/activate; waiting for lifecycle '
+                                    'requests')
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
