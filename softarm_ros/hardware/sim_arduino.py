@@ -250,23 +250,25 @@ class SimArduino:
     def _boot(self, cause: int) -> None:
         hw = self.hardware
         self._state = _BoardState(commanded=np.zeros(hw.valves))
+        self._reset_cause = cause
         self._decoder = p.FrameDecoder()
         self._config = hw.config_message()
         self.plant.set_pwm_frequency(hw.pwm_frequency)
         self._t0 = time.monotonic()
         self._state.last_valid = self._t0
         self._apply(self._t0)
-        self._send(self._hello(cause), self._t0)
+        self._send(self._hello(), self._t0)
         if cause & RESET_WATCHDOG:
             self._send(p.Fault(code=p.FAULT_HW_WATCHDOG_RESET, board_time_us=0), self._t0)
         self._event('boot', reset_cause=cause)
 
-    def _hello(self, cause: int = RESET_POWER_ON) -> p.Hello:
+    def _hello(self) -> p.Hello:
         hw = self.hardware
         return p.Hello(firmware_version=hw.firmware_version, n_valves=hw.valves,
                        n_sensors=hw.sensors, n_encoders=hw.encoders,
                        pwm_frequency=self._config.pwm_frequency,
-                       watchdog_ms=self._config.watchdog_ms, reset_cause=cause, name=hw.name)
+                       watchdog_ms=self._config.watchdog_ms, reset_cause=self._reset_cause,
+                       name=hw.name)
 
     def _time_us(self, now: float) -> int:
         return int((now - self._t0) * 1e6) & 0xFFFFFFFF
