@@ -17,6 +17,8 @@ from hypothesis import strategies as st
 
 from softarm_ros.hardware import protocol as p
 
+pytestmark = pytest.mark.firmware
+
 FIRMWARE = Path(__file__).resolve().parent.parent / 'firmware'
 # Flash left for the sketch by the stock bootloaders (Optiboot 0.5 KiB, stk500v2 8 KiB) and
 # SRAM; STACK_RESERVE is the deepest call chain's frame buffers (send_frame + handle_frame).

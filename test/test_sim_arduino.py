@@ -19,6 +19,8 @@ from softarm_ros.hardware.board import HardwareParams, validate_config
 from softarm_ros.hardware.sim_arduino import SimArduino
 from softarm_ros.sim.pneumatics import PneumaticPlant
 
+pytestmark = pytest.mark.hardware
+
 WATCHDOG_BOUND = 0.25  # s: acceptance, vent within 250 ms of the last valid frame
 
 

@@ -1,0 +1,417 @@
+"""Hardware in the loop: serial_bridge_node (real rclpy) against the simulated board on a pty.
+
+Acceptance of issue 7: handshake, commands applied (clamped), reports published; the link
+dies -> the board vents within 250 ms of the last valid frame and the bridge reports ERROR
+within 500 ms, keeps serving, and reconnects within 5 s; the host dies (SIGKILL) -> the board
+vents within 250 ms; 1 byte in 1,000 corrupted -> no corrupted command applied, counters
+rise; a second process cannot open the port. Every wait has a timeout.
+"""
+
+import os
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tty
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from softarm_ros.hardware import protocol as p
+from softarm_ros.hardware.board import HardwareParams
+from softarm_ros.hardware.sim_arduino import SimArduino
+from softarm_ros.hardware.transport import INCOMPATIBLE, SerialTransport
+from softarm_ros.nodes.serial_bridge_node import SerialBridgeNode, autostart
+
+pytestmark = [pytest.mark.ros, pytest.mark.hardware]
+
+VENT_BOUND = 0.25  # s, board vents after the last valid frame
+ERROR_BOUND = 0.5  # s, bridge diagnostics ERROR after the link dies
+RECONNECT_BOUND = 5.0  # s, bridge back after the board returns
+PATTERNS = [(0.1, 0.2, 0.3, 0.4), (0.4, 0.3, 0.2, 0.1), (0.2, 0.2, 0.2, 0.2),
+            (0.3, 0.1, 0.4, 0.2)]
+
+
+def quantised(duties):
+    return tuple(round(d * p.DUTY_FULL_SCALE) / p.DUTY_FULL_SCALE for d in duties)
+
+
+def wait_until(predicate, timeout, poll=0.005):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return bool(predicate())
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+class Probe:
+    """The rest of the ROS graph: publishes valve_command, records what the bridge sends."""
+
+    def __init__(self, namespace='/softarm'):
+        self.node = rclpy.create_node('bridge_probe', namespace=namespace)
+        self.pressure = []  # (t, data)
+        self.joints = []
+        self.diagnostics = []  # (t, level, message, values)
+        self.node.create_subscription(Float64MultiArray, 'pressure', self._on_pressure,
+                                      qos_profile_sensor_data)
+        self.node.create_subscription(JointState, 'joint_states',
+                                      lambda m: self.joints.append(m), 10)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
+        self.command = self.node.create_publisher(Float64MultiArray, 'valve_command', 10)
+        self.vent = self.node.create_client(Trigger, 'vent')
+        self._streaming = None
+
+    def _on_pressure(self, msg):
+        self.pressure.append((time.monotonic(), list(msg.data)))
+
+    def _on_diag(self, msg):
+        for status in msg.status:
+            if 'serial link' in status.name:
+                self.diagnostics.append((time.monotonic(), status.level, status.message,
+                                         {kv.key: kv.value for kv in status.values}))
+
+    def publish(self, duties):
+        self.command.publish(Float64MultiArray(data=[float(d) for d in duties]))
+
+    def stream(self, patterns, rate=50.0):
+        """Publish ``patterns`` in turn (each for 0.5 s) at ``rate`` Hz from a thread."""
+        stop = threading.Event()
+
+        def run():
+            k = 0
+            while not stop.is_set():
+                self.publish(patterns[int(k / (rate / 2)) % len(patterns)])
+                k += 1
+                stop.wait(1.0 / rate)
+
+        thread = threading.Thread(target=run, daemon=True)
+        thread.start()
+        self._streaming = (stop, thread)
+
+    def stop_stream(self):
+        if self._streaming:
+            stop, thread = self._streaming
+            stop.set()
+            thread.join(2.0)
+            self._streaming = None
+
+    def call_vent(self, timeout=2.0):
+        assert self.vent.wait_for_service(timeout_sec=timeout)
+        future = self.vent.call_async(Trigger.Request())
+        assert wait_until(future.done, timeout)
+        return future.result()
+
+    def last_diag(self):
+        return self.diagnostics[-1] if self.diagnostics else None
+
+
+class Rig:
+    def __init__(self, link, params=(), hardware=None, relay=None):
+        self.sim = SimArduino(hardware or HardwareParams(), link=link, seed=3).start()
+        self.port = relay.start(link) if relay else link
+        self.bridge = SerialBridgeNode(parameter_overrides=[
+            Parameter('port', value=self.port), *params])
+        self.probe = Probe()
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.bridge)
+        self.executor.add_node(self.probe.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        self.relay = relay
+
+    def close(self):
+        self.probe.stop_stream()
+        self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(2.0)
+        self.bridge.close()
+        self.bridge.destroy_node()
+        self.probe.node.destroy_node()
+        if self.relay:
+            self.relay.stop()
+        self.sim.stop()
+
+
+@pytest.fixture
+def rig(ros, tmp_path, request):
+    params = getattr(request, 'param', ())
+    r = Rig(str(tmp_path / 'tty'), params)
+    assert autostart(r.bridge)
+    yield r
+    r.close()
+
+
+def test_handshake_reports_and_diagnostics(rig):
+    assert wait_until(lambda: len(rig.probe.pressure) >= 20, 5.0)
+    assert wait_until(lambda: rig.probe.joints, 5.0)
+    assert len(rig.probe.pressure[-1][1]) == 4
+    assert rig.probe.joints[-1].name == ['encoder_1']
+    assert wait_until(lambda: rig.probe.last_diag() and rig.probe.last_diag()[3].get(
+        'rtt_median_ms', 'nan') != 'nan', 5.0)
+    _, level, message, values = rig.probe.last_diag()
+    assert level == DiagnosticStatus.OK, message
+    assert values['board'] == 'softarm-sim' and values['protocol'] == '1'
+    assert values['state'] == 'connected'
+    assert 0.0 < float(values['rtt_median_ms']) < 100.0
+    assert any(e['event'] == 'config' for e in rig.sim.events)
+
+
+@pytest.mark.parametrize('rig', [[Parameter('max_duty', value=[0.5, 1.0, 1.0, 1.0])]],
+                         indirect=True, ids=['max_duty'])
+def test_commands_clamped_and_applied(rig):
+    rig.probe.publish([0.9, 0.3, float('nan'), -1.0])
+    assert wait_until(lambda: rig.sim.applied, 5.0)
+    np.testing.assert_allclose(rig.sim.duties, [0.5, 0.3, 0.0, 0.0], atol=1 / 65535)
+    before = len(rig.sim.applied)
+    rig.probe.publish([0.1, 0.1, 0.1])  # wrong length: refused by the bridge
+    time.sleep(0.3)
+    assert len(rig.sim.applied) == before
+    assert rig.bridge._rejected_commands == 1
+
+
+def test_vent_service_and_deactivate(rig):
+    rig.probe.publish([0.3] * 4)
+    assert wait_until(lambda: rig.sim.duties[0] > 0.29, 5.0)
+    response = rig.probe.call_vent()
+    assert response.success
+    assert wait_until(lambda: not rig.sim.duties.any(), 1.0)
+    rig.probe.publish([0.3] * 4)
+    assert wait_until(lambda: rig.sim.duties[0] > 0.29, 2.0)
+    rig.bridge.trigger_deactivate()
+    assert wait_until(lambda: not rig.sim.duties.any(), 1.0)
+    rig.probe.publish([0.6] * 4)
+    time.sleep(0.3)
+    assert not rig.sim.duties.any()
+    count = len(rig.probe.pressure)
+    time.sleep(0.3)
+    assert len(rig.probe.pressure) <= count + 2  # publishers deactivated (in-flight only)
+    assert not rig.sim.watchdog_tripped  # heartbeats keep the link alive while inactive
+
+
+def test_link_dies_then_comes_back(rig):
+    probe, sim = rig.probe, rig.sim
+    probe.stream(PATTERNS[:1])
+    assert wait_until(lambda: sim.duties.any() and len(probe.pressure) > 10, 5.0)
+    t_dead = time.monotonic()
+    sim.disconnect()
+    # board side: vents within 250 ms of the last valid frame
+    assert wait_until(lambda: sim.watchdog_tripped, 2.0)
+    vent = [e for e in sim.events if e['event'] == 'vent'][-1]
+    assert vent['reason'] == 'watchdog'
+    assert vent['since_last_frame'] <= VENT_BOUND
+    assert vent['mono'] - t_dead <= VENT_BOUND
+    assert not sim.duties.any()
+    # host side: ERROR within 500 ms
+    assert wait_until(lambda: any(t > t_dead and level == DiagnosticStatus.ERROR
+                                  for t, level, _, _ in probe.diagnostics), 2.0)
+    t_error = min(t for t, level, _, _ in probe.diagnostics
+                  if t > t_dead and level == DiagnosticStatus.ERROR)
+    assert t_error - t_dead <= ERROR_BOUND
+    # keeps running: the vent service answers and diagnostics keep coming
+    start = time.monotonic()
+    response = probe.call_vent()
+    assert not response.success and time.monotonic() - start < 1.0
+    n_diag = len(probe.diagnostics)
+    assert wait_until(lambda: len(probe.diagnostics) > n_diag + 1, 2.0)
+    # the board comes back behind the same path (a new pty): reconnect within 5 s
+    t_back = time.monotonic()
+    applied_before = len(sim.applied)
+    sim.reconnect()
+    assert wait_until(lambda: len(sim.applied) > applied_before + 5, RECONNECT_BOUND)
+    assert wait_until(lambda: probe.last_diag()[1] != DiagnosticStatus.ERROR
+                      and probe.last_diag()[0] > t_back, RECONNECT_BOUND)
+    t_reconnected = time.monotonic() - t_back
+    assert t_reconnected <= RECONNECT_BOUND
+    print(f'\nlink dies: board vented {vent["since_last_frame"] * 1e3:.1f} ms after the last '
+          f'frame, bridge ERROR after {(t_error - t_dead) * 1e3:.1f} ms, reconnected in '
+          f'{t_reconnected:.2f} s')
+    assert int(probe.last_diag()[3]['reconnects']) >= 1
+    n = len(probe.pressure)
+    assert wait_until(lambda: len(probe.pressure) > n + 10, 2.0)
+    np.testing.assert_allclose(sim.duties, PATTERNS[0], atol=1e-4)
+
+
+def test_second_process_cannot_open_the_port(rig):
+    assert wait_until(lambda: rig.bridge._transport and rig.bridge._transport.connected, 5.0)
+    code = ('import serial, sys\n'
+            'try:\n'
+            f'    serial.Serial({rig.port!r}, 115200, exclusive=True)\n'
+            'except serial.SerialException as exc:\n'
+            '    print(exc); sys.exit(3)\n')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=30)
+    assert result.returncode == 3, result.stdout + result.stderr
+
+
+@pytest.mark.parametrize('rig', [[Parameter('heartbeat_period', value=0.02)]], indirect=True,
+                         ids=['heartbeat'])
+def test_parameters_are_validated_and_limits_read_only(rig):
+    result = rig.bridge.set_parameters([Parameter('max_pressure', value=[9e5] * 4)])[0]
+    assert not result.successful
+    result = rig.bridge.set_parameters([Parameter('heartbeat_period', value=0.15)])[0]
+    assert not result.successful and 'watchdog' in result.reason
+    assert rig.bridge.set_parameters([Parameter('heartbeat_period', value=0.05)])[0].successful
+    assert rig.bridge.get_parameter('max_pressure').value == [120e3] * 4
+
+
+def test_incompatible_protocol_is_refused(tmp_path):
+    sim = SimArduino(link=str(tmp_path / 'tty'))
+    sim._hello_original = sim._hello
+    sim._hello = lambda: p.Hello(**{**p.message_fields(sim._hello_original()),
+                                    'protocol_version': p.PROTOCOL_VERSION + 1})
+    sim.start()
+    transport = SerialTransport(sim.link, handshake_timeout=1.0).start()
+    try:
+        assert wait_until(lambda: transport.state == INCOMPATIBLE
+                          or 'protocol' in transport.detail, 5.0)
+        assert not transport.connected
+    finally:
+        transport.stop()
+        sim.stop()
+
+
+def test_host_killed_board_vents(ros, tmp_path):
+    """SIGKILL of a bridge process: nothing vents on the host side; the board's watchdog must."""
+    link = str(tmp_path / 'tty')
+    sim = SimArduino(link=link, seed=4).start()
+    namespace = f'/killtest{os.getpid()}'
+    proc = subprocess.Popen(
+        [os.path.join(os.path.dirname(sys.executable), 'serial_bridge_node'), '--ros-args',
+         '-r', f'__ns:={namespace}', '-p', f'port:={link}'],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    probe = Probe(namespace)
+    executor = SingleThreadedExecutor()
+    executor.add_node(probe.node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        probe.stream([(0.3, 0.3, 0.3, 0.3)])
+        assert wait_until(lambda: sim.duties.any(), 30.0), 'bridge process never drove valves'
+        probe.stop_stream()
+        time.sleep(0.1)
+        t_kill = time.monotonic()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        assert wait_until(lambda: sim.watchdog_tripped, 2.0)
+        vent = [e for e in sim.events if e['event'] == 'vent'][-1]
+        assert vent['reason'] == 'watchdog'
+        assert vent['since_last_frame'] <= VENT_BOUND
+        assert vent['mono'] - t_kill <= VENT_BOUND
+        assert not sim.duties.any()
+        print(f'\nhost killed: board vented {vent["since_last_frame"] * 1e3:.1f} ms after the '
+              f'last frame, {(vent["mono"] - t_kill) * 1e3:.1f} ms after SIGKILL')
+    finally:
+        probe.stop_stream()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        executor.shutdown(timeout_sec=2.0)
+        probe.node.destroy_node()
+        sim.stop()
+
+
+class CorruptingRelay:
+    """pty-to-pty relay between the bridge and the board that corrupts bytes at ``rate``."""
+
+    def __init__(self, rate=1e-3, seed=0):
+        self.rate = rate
+        self.rng = np.random.default_rng(seed)
+        self.corrupted = 0
+        self.relayed = 0
+        self._stop = threading.Event()
+
+    def start(self, board_link):
+        self.board = os.open(board_link, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        tty.setraw(self.board)
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        os.set_blocking(self.master, False)
+        self.link = board_link + '.noisy'
+        os.symlink(os.ttyname(self.slave), self.link)
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+        return self.link
+
+    def _corrupt(self, data):
+        arr = np.frombuffer(data, np.uint8).copy()
+        hit = self.rng.random(arr.size) < self.rate
+        arr[hit] ^= self.rng.integers(1, 256, int(hit.sum()), dtype=np.uint8)
+        self.corrupted += int(hit.sum())
+        self.relayed += arr.size
+        return arr.tobytes()
+
+    def _run(self):
+        pair = {self.board: self.master, self.master: self.board}
+        while not self._stop.is_set():
+            ready, _, _ = select.select(list(pair), [], [], 0.01)
+            for fd in ready:
+                try:
+                    data = os.read(fd, 4096)
+                    if data:
+                        os.write(pair[fd], self._corrupt(data))
+                except (BlockingIOError, OSError):
+                    pass
+
+    def stop(self):
+        self._stop.set()
+        self.thread.join(2.0)
+        os.unlink(self.link)
+        for fd in (self.board, self.master, self.slave):
+            os.close(fd)
+
+
+def _noise_run(ros, tmp_path, duration):
+    relay = CorruptingRelay(rate=1e-3, seed=11)
+    rig = Rig(str(tmp_path / 'tty'), relay=relay)
+    try:
+        assert autostart(rig.bridge)
+        rig.probe.stream(PATTERNS)
+        t0 = time.monotonic()
+        time.sleep(duration)
+        rig.probe.stop_stream()
+        time.sleep(0.2)
+        allowed = {quantised(d) for d in PATTERNS}
+        applied = [tuple(d) for _, d in rig.sim.applied]
+        assert len(applied) > 20 * duration  # most of the 50 Hz commands got through
+        assert set(applied) <= allowed, set(applied) - allowed
+        assert relay.corrupted > 0
+        _, _, _, values = rig.probe.last_diag()
+        assert int(values['decode_errors']) + int(values['seq_gaps']) > 0
+        assert rig.sim.rx_errors > 0 and int(values['board_rx_errors']) > 0
+        # the link stayed up: no ERROR once the stream started
+        assert not [m for t, level, m, _ in rig.probe.diagnostics
+                    if t > t0 + 0.5 and level == DiagnosticStatus.ERROR]
+        assert len(rig.probe.pressure) > 50 * duration
+        print(f'\nnoise {duration:.0f} s: {relay.corrupted} of {relay.relayed} bytes corrupted, '
+              f'{len(applied)} commands applied (all uncorrupted), board dropped '
+              f'{rig.sim.rx_errors}, host decoder dropped {values["decode_errors"]}, '
+              f'seq gaps {values["seq_gaps"]}')
+        return relay, values
+    finally:
+        rig.close()
+
+
+def test_noise_one_byte_in_a_thousand(ros, tmp_path):
+    _noise_run(ros, tmp_path, duration=8.0)
+
+
+@pytest.mark.slow
+def test_noise_one_byte_in_a_thousand_30s(ros, tmp_path):
+    _noise_run(ros, tmp_path, duration=30.0)
