@@ -48,7 +48,7 @@ from softarm_ros.sim.sensors import Sensor, pressure_sensor_params
 ADC_MAX = 1023  # 10-bit ADC full scale count
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
 LOOP_PERIOD = 0.001  # s, the board's main-loop pass (the firmware's is shorter)
-MAX_CATCH_UP = 0.05  # s of plant time simulated at most per pass
+MAX_CATCH_UP = 0.005  # s of plant time per pass: a loaded host slows the physics, not the link
 RESET_POWER_ON = 0x01  # MCUSR PORF
 RESET_WATCHDOG = 0x08  # MCUSR WDRF
 
