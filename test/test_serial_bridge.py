@@ -287,11 +287,13 @@ def test_incompatible_protocol_is_refused(tmp_path):
         sim.stop()
 
 
-def test_host_killed_board_vents(ros, tmp_path):
-    """SIGKILL of a bridge process: nothing vents on the host side; the board's watchdog must."""
+@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGINT], ids=['SIGKILL', 'SIGINT'])
+def test_host_dies_board_vents(ros, tmp_path, sig):
+    """SIGKILL of a bridge process: nothing vents on the host side, the board's watchdog must
+    within 250 ms. SIGINT: the bridge shuts down cleanly and vents on its way out."""
     link = str(tmp_path / 'tty')
     sim = SimArduino(link=link, seed=4).start()
-    namespace = f'/killtest{os.getpid()}'
+    namespace = f'/hosttest{os.getpid()}_{int(sig)}'
     proc = subprocess.Popen(
         [os.path.join(os.path.dirname(sys.executable), 'serial_bridge_node'), '--ros-args',
          '-r', f'__ns:={namespace}', '-p', f'port:={link}'],
@@ -306,17 +308,19 @@ def test_host_killed_board_vents(ros, tmp_path):
         assert wait_until(lambda: sim.duties.any(), 30.0), 'bridge process never drove valves'
         probe.stop_stream()
         time.sleep(0.1)
-        t_kill = time.monotonic()
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(10)
-        assert wait_until(lambda: sim.watchdog_tripped, 2.0)
-        vent = [e for e in sim.events if e['event'] == 'vent'][-1]
-        assert vent['reason'] == 'watchdog'
-        assert vent['since_last_frame'] <= VENT_BOUND
-        assert vent['mono'] - t_kill <= VENT_BOUND
-        assert not sim.duties.any()
-        print(f'\nhost killed: board vented {vent["since_last_frame"] * 1e3:.1f} ms after the '
-              f'last frame, {(vent["mono"] - t_kill) * 1e3:.1f} ms after SIGKILL')
+        t_signal = time.monotonic()
+        proc.send_signal(sig)
+        assert proc.wait(10) is not None
+        assert wait_until(lambda: not sim.duties.any(), 2.0)
+        vent = [e for e in sim.events if e['event'] == 'vent' and e['mono'] >= t_signal][0]
+        assert vent['mono'] - t_signal <= VENT_BOUND
+        if sig == signal.SIGKILL:
+            assert vent['reason'] == 'watchdog'
+            assert vent['since_last_frame'] <= VENT_BOUND
+            print(f'\nhost killed: board vented {vent["since_last_frame"] * 1e3:.1f} ms after '
+                  f'the last frame, {(vent["mono"] - t_signal) * 1e3:.1f} ms after SIGKILL')
+        else:
+            assert vent['reason'] == 'host'  # the bridge's own Vent on shutdown
     finally:
         probe.stop_stream()
         if proc.poll() is None:
@@ -325,6 +329,21 @@ def test_host_killed_board_vents(ros, tmp_path):
         executor.shutdown(timeout_sec=2.0)
         probe.node.destroy_node()
         sim.stop()
+
+
+def test_profile_gives_the_limits(ros, tmp_path):
+    profile = tmp_path / 'robot.yaml'
+    profile.write_text('hardware:\n  valves: 2\n  sensors: 2\n  encoders: 0\n'
+                       '  max_pressure: [90000.0, 80000.0]\n  max_duty: 0.7\n')
+    node = SerialBridgeNode(parameter_overrides=[Parameter('profile', value=str(profile))])
+    try:
+        assert node.get_parameter('valves').value == 2
+        assert node.get_parameter('max_pressure').value == [90000.0, 80000.0]
+        assert node.get_parameter('max_duty').value == [0.7, 0.7]
+        assert node.get_parameter('joint_names').value == ['encoder_1']
+        assert node.describe_parameter('max_pressure').read_only
+    finally:
+        node.destroy_node()
 
 
 class CorruptingRelay:
