@@ -31,7 +31,7 @@ class Host:
         self.serial = serial.Serial(path, 115200, timeout=0.01, write_timeout=1.0,
                                     exclusive=True)
         self.decoder = p.FrameDecoder()
-        self.seq = 0
+        self.seq = 1  # hosts start at 1: a board's ack_seq is 0 until its first host frame
         self.received = []
 
     def send(self, message):
@@ -127,14 +127,14 @@ def test_watchdog_vents_within_bound(board, host):
 def test_vent_holds_until_next_command(board, host):
     host.send(p.ValveCommand(duties=(0.5,) * 4))
     host.send(p.Vent())
-    report = host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 1)
+    report = host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 2)
     assert report.flags & p.FLAG_VENTED
     np.testing.assert_array_equal(board.duties, 0.0)
     host.send(p.Heartbeat())
-    host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 2)
+    host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 3)
     np.testing.assert_array_equal(board.duties, 0.0)
     host.send(p.ValveCommand(duties=(0.1,) * 4))
-    host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 3 and not r.flags & 2)
+    host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 4 and not r.flags & 2)
     np.testing.assert_allclose(board.duties, 0.1, atol=1e-4)
 
 
@@ -174,14 +174,14 @@ def test_bad_command_and_config_are_refused(board, host):
 
 def test_corrupted_frames_are_counted_by_the_board(board, host):
     host.send(p.Heartbeat())
-    wire = bytearray(p.encode(p.ValveCommand(duties=(0.9,) * 4), seq=1))
+    wire = bytearray(p.encode(p.ValveCommand(duties=(0.9,) * 4), seq=2))
     wire[3] ^= 0x10
     host.serial.write(bytes(wire))
-    host.seq = 2
+    host.seq = 3
     host.send(p.Heartbeat())
-    report = host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 2)
+    report = host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 3)
     assert report.rx_errors == 1
-    assert report.rx_gaps == 1  # seq 1 never arrived intact
+    assert report.rx_gaps == 1  # seq 2 never arrived intact
     np.testing.assert_array_equal(board.duties, 0.0)
 
 
@@ -199,7 +199,7 @@ def test_disconnect_and_reconnect(board, tmp_path):
     host.keep_alive(0.2, lambda: p.ValveCommand(duties=(0.4,) * 4))
     board.disconnect()
     assert not os.path.exists(board.link)
-    with pytest.raises(serial.SerialException):
+    with pytest.raises((serial.SerialException, OSError)):  # pyserial raises either on hang-up
         deadline = time.monotonic() + 2.0
         while time.monotonic() < deadline:  # buffered frames first, then the hang-up
             host.pump()

@@ -214,6 +214,7 @@ class SerialTransport:
         with self._write_lock:
             self._serial = ser
             self._sent.clear()
+            self._tx_seq = 1  # a board's ack_seq is 0 until its first host frame
         self._set_state(HANDSHAKE, f'opened {device}, waiting for HELLO')
         return True
 
