@@ -10,7 +10,7 @@ SIZE = avr-size
 F_CPU ?= 16000000UL
 PORT ?= /dev/ttyACM0
 CFLAGS_EXTRA ?=
-CFLAGS = -std=gnu11 -Os -Wall -Wextra -Werror -ffunction-sections -fdata-sections \
+CFLAGS = -std=gnu11 -Os -Wall -Wextra -Werror -Wno-type-limits -ffunction-sections -fdata-sections \
          -DF_CPU=$(F_CPU) $(CFLAGS_EXTRA)
 LDFLAGS = -Wl,--gc-sections
 SOURCES = src/valve_board.c src/protocol.c

@@ -33,6 +33,7 @@ BUILDS = {
     'test-commands': '-DTEST_COMMANDS',
     'rpam-joint': '-DN_VALVES=2 -DN_SENSORS=2 -DN_ENCODERS=1',
     'eight-valves': '-DN_VALVES=8 -DN_SENSORS=6 -DN_ENCODERS=2',
+    'one-valve-no-sensors': '-DN_VALVES=1 -DN_SENSORS=0 -DN_ENCODERS=0',
 }
 
 
