@@ -89,13 +89,17 @@ class SerialTransport:
         Period [s] of HELLO requests during the handshake.
     backoff : (float, float)
         First and largest wait [s] between reconnect attempts (doubling in between).
+    silence_timeout : float
+        A connected board that sends no valid frame for this long [s] (it reports every
+        10 ms) is treated as gone: the port is closed and opened again, with a new handshake.
     """
 
     def __init__(self, port: str, baud: int = 115200, serial_number: str = '',
                  on_message: Callable | None = None, on_state: Callable | None = None,
                  read_timeout: float = 0.02, write_timeout: float = 0.1,
                  handshake_timeout: float = 3.0, hello_interval: float = 0.25,
-                 backoff: tuple[float, float] = (0.1, 1.0)) -> None:
+                 backoff: tuple[float, float] = (0.1, 1.0),
+                 silence_timeout: float = 2.0) -> None:
         self.port = port
         self.baud = int(baud)
         self.serial_number = serial_number
@@ -106,6 +110,7 @@ class SerialTransport:
         self.handshake_timeout = handshake_timeout
         self.hello_interval = hello_interval
         self.backoff = backoff
+        self.silence_timeout = silence_timeout
         self.stats = LinkStats()
         self.state = DISCONNECTED
         self.detail = 'not started'
@@ -259,6 +264,9 @@ class SerialTransport:
             elif self.state == INCOMPATIBLE:
                 self._close()
                 self._stop.wait(self.backoff[1])
+            elif now - self.last_rx > self.silence_timeout:
+                self._close()
+                self._set_state(DISCONNECTED, f'board silent for {now - self.last_rx:.1f} s')
             else:
                 wait = self.backoff[0]
 
