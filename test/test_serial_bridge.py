@@ -7,6 +7,7 @@ vents within 250 ms; 1 byte in 1,000 corrupted -> no corrupted command applied, 
 rise; a second process cannot open the port. Every wait has a timeout.
 """
 
+import itertools
 import os
 import select
 import signal
@@ -42,6 +43,15 @@ PATTERNS = [(0.1, 0.2, 0.3, 0.4), (0.4, 0.3, 0.2, 0.1), (0.2, 0.2, 0.2, 0.2),
             (0.3, 0.1, 0.4, 0.2)]
 
 
+_namespaces = itertools.count()
+
+
+def unique_namespace():
+    """A namespace of its own for each rig: tests of other runs on the same ROS domain (the
+    Makefile's default ROS_DOMAIN_ID is shared) must not reach this bridge."""
+    return f'/bridgetest_{os.getpid()}_{next(_namespaces)}'
+
+
 def quantised(duties):
     return tuple(round(d * p.DUTY_FULL_SCALE) / p.DUTY_FULL_SCALE for d in duties)
 
@@ -65,8 +75,9 @@ def ros():
 class Probe:
     """The rest of the ROS graph: publishes valve_command, records what the bridge sends."""
 
-    def __init__(self, namespace='/softarm'):
+    def __init__(self, namespace):
         self.node = rclpy.create_node('bridge_probe', namespace=namespace)
+        self.diag_name = f'{namespace}/serial_bridge: serial link'
         self.pressure = []  # (t, data)
         self.joints = []
         self.diagnostics = []  # (t, level, message, values)
@@ -84,7 +95,7 @@ class Probe:
 
     def _on_diag(self, msg):
         for status in msg.status:
-            if 'serial link' in status.name:
+            if status.name == self.diag_name:
                 self.diagnostics.append((time.monotonic(), status.level, status.message,
                                          {kv.key: kv.value for kv in status.values}))
 
@@ -127,9 +138,10 @@ class Rig:
     def __init__(self, link, params=(), hardware=None, relay=None):
         self.sim = SimArduino(hardware or HardwareParams(), link=link, seed=3).start()
         self.port = relay.start(link) if relay else link
-        self.bridge = SerialBridgeNode(parameter_overrides=[
+        namespace = unique_namespace()
+        self.bridge = SerialBridgeNode(namespace=namespace, parameter_overrides=[
             Parameter('port', value=self.port), *params])
-        self.probe = Probe()
+        self.probe = Probe(namespace)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.bridge)
         self.executor.add_node(self.probe.node)
@@ -293,7 +305,7 @@ def test_host_dies_board_vents(ros, tmp_path, sig):
     within 250 ms. SIGINT: the bridge shuts down cleanly and vents on its way out."""
     link = str(tmp_path / 'tty')
     sim = SimArduino(link=link, seed=4).start()
-    namespace = f'/hosttest{os.getpid()}_{int(sig)}'
+    namespace = unique_namespace()
     proc = subprocess.Popen(
         [os.path.join(os.path.dirname(sys.executable), 'serial_bridge_node'), '--ros-args',
          '-r', f'__ns:={namespace}', '-p', f'port:={link}'],
@@ -354,6 +366,8 @@ class CorruptingRelay:
         self.rng = np.random.default_rng(seed)
         self.corrupted = 0
         self.relayed = 0
+        self.sent_commands = set()  # duties of every ValveCommand the bridge wrote, uncorrupted
+        self._clean = p.FrameDecoder()
         self._stop = threading.Event()
 
     def start(self, board_link):
@@ -384,6 +398,10 @@ class CorruptingRelay:
                 try:
                     data = os.read(fd, 4096)
                     if data:
+                        if fd == self.master:  # bridge -> board, before the noise
+                            self.sent_commands.update(
+                                m.duties for m in self._clean.feed(data)
+                                if isinstance(m, p.ValveCommand))
                         os.write(pair[fd], self._corrupt(data))
                 except (BlockingIOError, OSError):
                     pass
@@ -409,7 +427,10 @@ def _noise_run(ros, tmp_path, duration):
         allowed = {quantised(d) for d in PATTERNS}
         applied = [tuple(d) for _, d in rig.sim.applied]
         assert len(applied) > 20 * duration  # most of the 50 Hz commands got through
-        assert set(applied) <= allowed, set(applied) - allowed
+        # what the board applied is exactly what the bridge sent (never a corrupted frame),
+        # and the bridge sent only what was published
+        assert set(applied) <= relay.sent_commands, set(applied) - relay.sent_commands
+        assert relay.sent_commands <= allowed, relay.sent_commands - allowed
         assert relay.corrupted > 0
         _, _, _, values = rig.probe.last_diag()
         assert int(values['decode_errors']) + int(values['seq_gaps']) > 0

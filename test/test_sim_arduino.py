@@ -102,7 +102,10 @@ def test_pressures_follow_the_plant(board, host):
     """Truth: PneumaticPlant.steady_pressure for the same duty (same parameters), within
     the sensor noise (300 Pa std) plus the PWM ripple, and zero for a venting valve."""
     duty = (0.3, 0.0, 0.3, 0.0)
-    host.keep_alive(2.5, lambda: p.ValveCommand(duties=duty))
+    start, deadline = board.plant.time, time.monotonic() + 30.0
+    while board.plant.time - start < 2.5 and time.monotonic() < deadline:  # simulated time:
+        host.keep_alive(0.25, lambda: p.ValveCommand(duties=duty))  # a loaded host runs slower
+    assert board.plant.time - start >= 2.5
     reports = [m for m in host.received if isinstance(m, p.SensorReport)][-50:]
     measured = np.mean([r.pressures for r in reports], axis=0)
     expected = PneumaticPlant(board.plant.params, n_chambers=4).steady_pressure(duty)
@@ -142,7 +145,9 @@ def test_overpressure_vents_that_chamber_only(board, host):
     """Full duty drives chamber 0 towards the 138 kPa supply, above its 60 kPa limit."""
     host.send(p.Config(max_pressure=(60e3, 200e3, 200e3, 200e3)))
     host.wait_for(p.ConfigReport)
-    host.keep_alive(1.5, lambda: p.ValveCommand(duties=(1.0, 0.2, 0.0, 0.0)))
+    start, deadline = board.plant.time, time.monotonic() + 30.0
+    while board.plant.time - start < 1.5 and time.monotonic() < deadline:  # simulated time
+        host.keep_alive(0.25, lambda: p.ValveCommand(duties=(1.0, 0.2, 0.0, 0.0)))
     faults = [m for m in host.received if isinstance(m, p.Fault)
               and m.code == p.FAULT_OVERPRESSURE]
     assert faults and all(f.channel == 0 and f.value > 60e3 for f in faults)

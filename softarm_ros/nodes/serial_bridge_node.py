@@ -388,8 +388,8 @@ class SerialBridgeNode(LifecycleNode):
 
     def _publish_diagnostics(self, level: bytes, message: str, now: float) -> None:
         transport = self._transport
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: serial link',
-                                  message=message)
+        status = DiagnosticStatus(level=level, message=message,
+                                  name=f'{self.get_fully_qualified_name()}: serial link')
         values = {'active': self._active, 'faults': self._faults,
                   'rejected_commands': self._rejected_commands}
         if transport is not None:
