@@ -255,7 +255,7 @@ class SimArduino:
         self._config = hw.config_message()
         self.plant.set_pwm_frequency(hw.pwm_frequency)
         self._t0 = time.monotonic()
-        self._state.last_valid = self._t0
+        self._state.last_valid = self._state.last_report = self._t0  # first report after a period
         self._apply(self._t0)
         self._send(self._hello(), self._t0)
         if cause & RESET_WATCHDOG:
