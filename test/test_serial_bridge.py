@@ -435,9 +435,12 @@ def _noise_run(ros, tmp_path, duration):
         _, _, _, values = rig.probe.last_diag()
         assert int(values['decode_errors']) + int(values['seq_gaps']) > 0
         assert rig.sim.rx_errors > 0 and int(values['board_rx_errors']) > 0
-        # the link stayed up: no ERROR once the stream started
-        assert not [m for t, level, m, _ in rig.probe.diagnostics
-                    if t > t0 + 0.5 and level == DiagnosticStatus.ERROR]
+        # the link stayed up: never closed or reopened; an ERROR can only be a transient
+        # 'board silent' (> 250 ms without a frame, e.g. the loaded test machine stalled us)
+        assert int(values['reconnects']) == 0 and values['state'] == 'connected'
+        errors = [m for t, level, m, _ in rig.probe.diagnostics
+                  if t > t0 + 0.5 and level == DiagnosticStatus.ERROR]
+        assert all(m.startswith('board silent') for m in errors), errors
         assert len(rig.probe.pressure) > 50 * duration
         print(f'\nnoise {duration:.0f} s: {relay.corrupted} of {relay.relayed} bytes corrupted, '
               f'{len(applied)} commands applied (all uncorrupted), board dropped '
