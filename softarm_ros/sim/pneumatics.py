@@ -27,6 +27,7 @@ PWM period, 6 per valve switching time).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
@@ -100,6 +101,31 @@ def orifice_flow(p_up_abs: np.ndarray, p_down_abs: np.ndarray, conductance: np.n
     return np.where(p_up_abs >= p_down_abs, magnitude, -magnitude)
 
 
+_PSI_LAMINAR_EDGE: dict[float, float] = {}
+
+
+def _orifice_flow_scalar(p_up_abs: float, p_down_abs: float, conductance: float,
+                         critical_ratio: float) -> float:
+    """:func:`orifice_flow` for one orifice in Python floats (the plant's inner loop)."""
+    if p_up_abs >= p_down_abs:
+        high, low, sign = p_up_abs, p_down_abs, 1.0
+    else:
+        high, low, sign = p_down_abs, p_up_abs, -1.0
+    r = min(max(low / high, 0.0), 1.0)
+    b = critical_ratio
+    if r <= b:
+        psi = 1.0
+    elif r < LAMINAR_PRESSURE_RATIO:
+        psi = math.sqrt(min(max(1.0 - ((r - b) / (1.0 - b)) ** 2, 0.0), 1.0))
+    else:
+        edge = _PSI_LAMINAR_EDGE.get(b)
+        if edge is None:
+            edge = math.sqrt(1.0 - ((LAMINAR_PRESSURE_RATIO - b) / (1.0 - b)) ** 2)
+            _PSI_LAMINAR_EDGE[b] = edge
+        psi = edge * (1.0 - r) / (1.0 - LAMINAR_PRESSURE_RATIO)
+    return sign * conductance * high * psi
+
+
 class PneumaticPlant:
     """N chambers, each fed by one PWM-driven 3/2 solenoid valve; fixed-step simulation.
 
@@ -131,10 +157,17 @@ class PneumaticPlant:
         self._steps_per_period = self.params.pwm_period / self.params.step
         self.reset()
 
-    def reset(self) -> None:
-        """Time to zero, every chamber at atmosphere, every valve in the venting state."""
+    def reset(self, pressure=0.0) -> None:
+        """Time to zero, every valve in the venting state, chambers at ``pressure``.
+
+        ``pressure``: gauge Pa, one value or one per chamber (default 0: atmosphere); lets a
+        simulation start from a steady state instead of vented chambers.
+        """
+        initial = np.broadcast_to(np.asarray(pressure, dtype=float), (self.n_chambers,))
+        if not np.all(np.isfinite(initial)):
+            raise ValueError(f'initial pressure must be finite, got {pressure!r}')
         self._step_index = 0
-        self._p_abs = np.full(self.n_chambers, ATMOSPHERIC_PRESSURE)
+        self._p_abs = initial + ATMOSPHERIC_PRESSURE
         self._opening = np.zeros(self.n_chambers)
         self._duty = np.zeros(self.n_chambers)
 
@@ -174,26 +207,63 @@ class PneumaticPlant:
 
     def advance(self, duration: float) -> np.ndarray:
         """Integrate ``duration`` seconds (rounded to whole steps); return gauge pressures [Pa]."""
+        self._run(self._steps(duration), trace=False)
+        return self.pressure
+
+    def advance_trace(self, duration: float) -> np.ndarray:
+        """Like :meth:`advance`; return the gauge pressure after every step [Pa].
+
+        Shape (n_steps, n_chambers): row k is the pressure at ``time_before + (k + 1)·step``.
+        For coupled simulations (e.g. joint mechanics) that need the PWM ripple.
+        """
+        return self._run(self._steps(duration), trace=True) - ATMOSPHERIC_PRESSURE
+
+    def _steps(self, duration: float) -> int:
         if not np.isfinite(duration) or duration < 0.0:
             raise ValueError(f'duration must be finite and >= 0, got {duration!r}')
-        n_steps = int(round(duration / self.params.step))
+        return int(round(duration / self.params.step))
+
+    def _run(self, n_steps: int, trace: bool) -> np.ndarray:
+        """The fixed-step loop, in Python floats (numpy is slower on a few chambers).
+
+        Same law as :func:`orifice_flow` / :func:`flow_function` (a test checks that they
+        agree); returns absolute pressures per step if ``trace`` else an empty array.
+        """
         p = self.params
         supply_abs = p.supply_pressure + ATMOSPHERIC_PRESSURE
         slew = p.step / p.switching_time  # opening change per step at full speed
         gain = REFERENCE_PRESSURE * p.step / p.volume  # dp per (m^3/s ANR) per step
-        on_steps = self._duty * self._steps_per_period
-        for _ in range(n_steps):
-            phase_steps = self._step_index % self._steps_per_period
-            commanded = (phase_steps < on_steps).astype(float)
-            self._opening += np.clip(commanded - self._opening, -slew, slew)
-            q_in = orifice_flow(supply_abs, self._p_abs, self._c_in * self._opening,
-                                p.critical_pressure_ratio)
-            q_out = orifice_flow(self._p_abs, ATMOSPHERIC_PRESSURE,
-                                 self._c_out * (1.0 - self._opening),
-                                 p.critical_pressure_ratio)
-            self._p_abs = self._p_abs + gain * (q_in - q_out)
+        b = p.critical_pressure_ratio
+        steps_per_period = self._steps_per_period
+        on_steps = (self._duty * steps_per_period).tolist()
+        p_abs = self._p_abs.tolist()
+        opening = self._opening.tolist()
+        c_in = self._c_in.tolist()
+        c_out = self._c_out.tolist()
+        chambers = range(self.n_chambers)
+        history = np.empty((n_steps if trace else 0, self.n_chambers))
+        for k in range(n_steps):
+            phase_steps = self._step_index % steps_per_period
+            for i in chambers:
+                # Fraction of this step [phase, phase + 1) inside an on-interval [0, on) or
+                # [T, T + on) of the PWM pattern: sub-step duty resolution, so a coarse step
+                # does not quantise the duty (an on/off test when the edges fall on steps).
+                on = on_steps[i]
+                energised = (min(max(on - phase_steps, 0.0), 1.0)
+                             + min(max(min(phase_steps + 1.0 - steps_per_period, on), 0.0), 1.0))
+                # The spool moves up for the energised part of the step, down for the rest.
+                x = min(max(opening[i] + slew * (2.0 * energised - 1.0), 0.0), 1.0)
+                opening[i] = x
+                q_in = _orifice_flow_scalar(supply_abs, p_abs[i], c_in[i] * x, b)
+                q_out = _orifice_flow_scalar(p_abs[i], ATMOSPHERIC_PRESSURE,
+                                             c_out[i] * (1.0 - x), b)
+                p_abs[i] += gain * (q_in - q_out)
+            if trace:
+                history[k] = p_abs
             self._step_index += 1
-        return self.pressure
+        self._p_abs = np.array(p_abs)
+        self._opening = np.array(opening)
+        return history
 
     def steady_pressure(self, duty, settle: float = 3.0, average: float = 1.0) -> np.ndarray:
         """Period-averaged steady pressure [Pa] for constant ``duty`` (from a fresh reset).
