@@ -309,3 +309,53 @@ class JointPlant:
         p1, p2 = plant.steady_pressure([duty, 1.0 - duty], settle=2.0, average=0.5)
         result = self.joint.static_angle(float(p1), float(p2), disturbance_torque)
         return result.angle if result.success else math.nan
+
+
+JOINT_SECTION_KEYS = ('geometry', 'dynamics', 'encoder_bits', 'encoder_noise_counts',
+                      'conductance_spread')
+
+
+def joint_plant_from_profile(profile: Mapping[str, Any], drive: str = 'pneumatic',
+                             seed: int = 0, randomize: bool = False) -> JointPlant:
+    """Build a :class:`JointPlant` from a loaded profile (sections ``joint``, ``pneumatics``).
+
+    ``joint`` keys: ``geometry`` (see :meth:`AntagonisticJoint.from_dict`), ``dynamics``
+    (:class:`JointDynamics` fields), ``encoder_bits``, ``encoder_noise_counts``,
+    ``conductance_spread``. Unknown keys raise ``ValueError``.
+    """
+    from softarm_ros.profile import section
+
+    joint = section(profile, 'joint')
+    unknown = sorted(set(joint) - set(JOINT_SECTION_KEYS))
+    if unknown:
+        raise ValueError(f'unknown key(s) {unknown} in the joint section; known: '
+                         f'{sorted(JOINT_SECTION_KEYS)}')
+    pneumatics = PneumaticParams.from_dict(profile.get('pneumatics') or {})
+    return JointPlant(joint=AntagonisticJoint.from_dict(joint.get('geometry') or {}),
+                      dynamics=JointDynamics.from_dict(joint.get('dynamics') or {}),
+                      pneumatics=pneumatics, drive=drive, seed=seed, randomize=randomize,
+                      encoder_bits=int(joint.get('encoder_bits', 12)),
+                      encoder_noise_counts=float(joint.get('encoder_noise_counts', 0.0)),
+                      conductance_spread=float(joint.get('conductance_spread', 0.0)))
+
+
+def steady_sweep(plant: JointPlant, duties, hold: float = 6.0, average: float = 1.0,
+                 dt: float = 0.01) -> np.ndarray:
+    """Steady encoder angle [rad] for each duty, held in turn (a staircase, paper sec. 4.2).
+
+    Each duty is held ``hold`` seconds (eq. 12's slow pole is 1.04 s); the encoder readings of
+    the last ``average`` seconds are averaged. Resets the plant first. Returns shape (N,).
+    """
+    d = np.asarray(duties, dtype=float).reshape(-1)
+    if d.size == 0 or not np.all((d >= 0.0) & (d <= 1.0)):
+        raise ValueError('sweep duties must be a non-empty list within 0..1')
+    if not 0.0 < average < hold:
+        raise ValueError(f'need 0 < average < hold, got average={average}, hold={hold}')
+    plant.reset()
+    n_hold = int(round(hold / dt))
+    n_avg = int(round(average / dt))
+    angles = np.empty(d.size)
+    for k, duty in enumerate(d):
+        readings = [plant.step(duty, dt) for _ in range(n_hold)]
+        angles[k] = float(np.mean(readings[-n_avg:]))
+    return angles

@@ -1,0 +1,52 @@
+# 1-DoF revolute joint driven antagonistically by two rPAMs (paper 002, sections 3-4).
+# SI units (m, Pa gauge, N, rad, s); duties 0..1. Valve/chamber order: [rpam_1, rpam_2];
+# pressurising rpam_1 turns the joint to +angle. See docs/models.md (paper 002).
+
+joint:
+  geometry:
+    mount_axial: 0.0375        # m, L1 of eq. 10: half the 75 mm neutral actuator length
+    mount_lateral: 0.05684     # m, L2 of eq. 10: moment arm at neutral (chosen, see docs)
+    max_angle: 0.8727          # rad (50 deg), search range of the static moment balance
+    rpam:
+      rest_length: 0.050       # m, threaded length before the 50 % pre-strain (section 3)
+      outer_diameter: 0.01154  # m, Table 3
+      inner_diameter: 0.00508  # m, Table 3
+      turns: 12.037            # helix turns over 50 mm: Table 3's 8 turns per 33.23 mm
+      thread_length: null      # m, null = derived from the helix (Table 3's 250 mm is inconsistent)
+      ogden_mu: [80031.09, 1049.90, 32.89]  # Pa, Table 2
+      ogden_alpha: [1.62, 5.18, -13.42]     # Table 2
+  dynamics:                    # eq. 12 coefficients, Fig. 10 medians and bounds
+    a: 0.2006                  # s^2
+    b: 1.2319                  # s
+    c: 1.6022                  # rad per unit duty (identified plant only)
+    a_bounds: [0.0772, 0.3240] # s^2 (caption's percentiles garbled, see docs)
+    b_bounds: [0.9859, 1.7316] # s, 25th/75th percentiles
+    c_bounds: [1.2577, 1.637]  # rad per unit duty, 25th/75th percentiles
+  encoder_bits: 12             # AMT203 absolute encoder
+  encoder_noise_counts: 0.0    # Gaussian noise, in counts
+  conductance_spread: 0.0      # relative spread of the two valves' conductances
+
+pneumatics:                    # both chambers; PneumaticParams keys
+  pwm_frequency: 30.0          # Hz, section 4
+  switching_time: 0.0016       # s, section 5
+  supply_pressure: 138000.0    # Pa gauge (20 psi), section 4
+  volume: 5.0e-6               # m^3, rPAM bore (A_in * L ~ 3 cm^3) plus tubing
+  inlet_conductance: 1.0e-9    # m^3/(s Pa), ISO 6358 C
+  exhaust_conductance: 1.0e-9  # m^3/(s Pa), ISO 6358 C
+  critical_pressure_ratio: 0.5 # ISO 6358 b
+  step: 0.001                  # s, integration step (sub-step PWM edges; 30 steps per period)
+
+joint_controller:              # eq. 23 in the bench units of the paper (see control/sliding_mode.py)
+  gain: 30.0                   # K, % duty per (deg/ms), per period
+  manifold: 0.0033             # D_x, 1/ms (= 3.3 1/s)
+  period: 0.02                 # s, controller period the gains refer to
+  neutral_duty: 0.5            # duty the SM controller starts from
+
+pressure_controller:           # control/pressure.py, one PI per chamber
+  proportional_gain: 3.0e-6    # duty/Pa
+  integral_gain: 4.0e-5        # duty/(Pa s)
+  vent_below: 500.0            # Pa, setpoints at or below vent the chamber
+
+feedforward:                   # eq. 24, from: softarm calibrate feedforward --config rpam_joint
+  coefficients: [0.500272, 0.540870, -0.004244, 8.304336]  # duty per rad^k, lowest first
+  angle_range: [-0.260777, 0.260777]  # rad, fitted range (+-14.9 deg)

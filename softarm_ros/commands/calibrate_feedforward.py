@@ -1,0 +1,92 @@
+"""``softarm calibrate feedforward``: fit eq. (24)'s duty-vs-angle polynomial (paper 002).
+
+The paper's "initial calibration step for each new rPAM", automated: hold a staircase of duties
+on the simulated joint of a profile (or read measured pairs from a CSV), record the steady
+encoder angles, and fit a 3rd-order polynomial duty = Map(angle). The map is written as YAML
+(a ``feedforward`` section, which a profile can carry as is).
+"""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+
+from softarm_ros.commands._common import add_config, add_json, print_json, print_table
+
+COMMAND = ('calibrate', 'feedforward')
+HELP = 'fit the SM+FF feedforward map (duty vs steady joint angle) by a sweep or from a CSV'
+
+
+def add_arguments(parser):
+    add_config(parser, 'rpam_joint')
+    parser.add_argument('--csv', metavar='PATH',
+                        help='measured pairs instead of a simulated sweep: a CSV with columns '
+                             'duty (0..1) and angle (rad)')
+    parser.add_argument('--duties', type=int, default=25, metavar='N',
+                        help='number of sweep duties (default 25)')
+    parser.add_argument('--range', nargs=2, type=float, default=(0.2, 0.8), metavar=('LO', 'HI'),
+                        help='sweep duty range (default 0.2 0.8)')
+    parser.add_argument('--hold', type=float, default=6.0, metavar='S',
+                        help='seconds each duty is held (default 6; the last 1 s is averaged)')
+    parser.add_argument('--plant', choices=('pneumatic', 'identified'), default='pneumatic',
+                        help='simulated plant (default pneumatic)')
+    parser.add_argument('--order', type=int, default=3, help='polynomial order (default 3)')
+    parser.add_argument('--seed', type=int, default=0, help='plant seed (default 0)')
+    parser.add_argument('--out', metavar='PATH', help='write the map YAML here (default: stdout)')
+    add_json(parser)
+
+
+def read_pairs(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """(duties, angles [rad]) from a CSV with a header naming ``duty`` and ``angle``."""
+    with open(path, newline='', encoding='utf-8') as stream:
+        reader = csv.DictReader(stream)
+        names = set(reader.fieldnames or ())
+        if not {'duty', 'angle'} <= names:
+            raise ValueError(f'{path}: needs columns "duty" and "angle", found {sorted(names)}')
+        try:
+            rows = [(float(r['duty']), float(r['angle'])) for r in reader]
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'{path}: not a number: {exc}') from exc
+    if not rows:
+        raise ValueError(f'{path}: no data rows')
+    pairs = np.array(rows)
+    return pairs[:, 0], pairs[:, 1]
+
+
+def run(args) -> int:
+    from softarm_ros.control.feedforward import FeedforwardMap
+
+    if args.csv:
+        duties, angles = read_pairs(args.csv)
+        source = args.csv
+    else:
+        from softarm_ros.profile import load_profile
+        from softarm_ros.sim.joint import joint_plant_from_profile, steady_sweep
+
+        lo, hi = args.range
+        if not (0.0 <= lo < hi <= 1.0) or args.duties < args.order + 1:
+            raise ValueError(f'need 0 <= LO < HI <= 1 and --duties > order, got {lo}, {hi}, '
+                             f'{args.duties}')
+        plant = joint_plant_from_profile(load_profile(args.config), drive=args.plant,
+                                         seed=args.seed)
+        duties = np.linspace(lo, hi, args.duties)
+        angles = steady_sweep(plant, duties, hold=args.hold)
+        source = f'{args.plant} plant of {args.config}'
+    fmap = FeedforwardMap.fit(angles, duties, order=args.order)
+    residual = fmap.residual(angles, duties)
+    if args.out:
+        fmap.to_yaml(args.out)
+    if args.json:
+        print_json({'source': source, 'points': int(len(duties)), **fmap.to_dict(),
+                    'rms_residual': residual, 'out': args.out})
+    elif args.out:
+        print_table([['source', source], ['points', len(duties)],
+                     ['coefficients', ' '.join(f'{c:.6g}' for c in fmap.coefficients)],
+                     ['angle_range [rad]', ' '.join(f'{v:.6g}' for v in fmap.angle_range)],
+                     ['rms residual [duty]', residual], ['written', args.out]])
+    else:
+        import yaml
+
+        print(yaml.safe_dump({'feedforward': fmap.to_dict()}, sort_keys=False), end='')
+    return 0
