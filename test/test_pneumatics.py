@@ -96,3 +96,49 @@ def test_sensor_quantises_clips_and_is_seeded():
     step = encoder_params(12).resolution
     assert step == pytest.approx(2 * np.pi / 4096)
     assert quantise(np.array([0.26]), 0.5)[0] == 0.5
+
+
+def test_scalar_inner_loop_matches_vectorised_flow_law():
+    """The plant's float loop uses the same ISO 6358 law as orifice_flow (independent numpy)."""
+    from softarm_ros.sim.pneumatics import _orifice_flow_scalar, orifice_flow
+
+    rng = np.random.default_rng(0)
+    up = rng.uniform(1e5, 3e5, 200)
+    down = rng.uniform(1e5, 3e5, 200)
+    up[:20] = down[:20] * (1 + rng.uniform(0, 0.004, 20))  # laminar region
+    expected = orifice_flow(up, down, 1e-9, 0.5)
+    got = [_orifice_flow_scalar(u, d, 1e-9, 0.5) for u, d in zip(up, down, strict=True)]
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-20)
+
+
+def test_advance_trace_ends_where_advance_does():
+    """advance_trace is advance with the intermediate pressures (same final state)."""
+    a, b = PneumaticPlant(n_chambers=2), PneumaticPlant(n_chambers=2)
+    for plant in (a, b):
+        plant.set_duty([0.3, 0.8])
+    trace = a.advance_trace(0.1)
+    final = b.advance(0.1)
+    assert trace.shape == (400, 2)
+    np.testing.assert_allclose(trace[-1], final, rtol=1e-15)
+    assert np.all(np.diff(trace[:, 1]) != 0.0)  # a pressure for every step
+
+
+def test_coarse_step_keeps_duty_resolution():
+    """Sub-step PWM edges: a 1 ms step (30 steps per period) gives the fine-step steady
+    pressures within 1 kPa, and duties 0.5 % apart still give distinct pressures."""
+    duties = np.array([0.2, 0.4, 0.5, 0.505, 0.6, 0.8])
+    fine = PneumaticPlant(n_chambers=6).steady_pressure(duties, settle=2.0, average=0.5)
+    coarse = PneumaticPlant(PneumaticParams(step=1e-3), n_chambers=6).steady_pressure(
+        duties, settle=2.0, average=0.5)
+    np.testing.assert_allclose(coarse, fine, atol=1e3)
+    assert coarse[3] - coarse[2] > 500.0
+
+
+def test_reset_to_a_pressure():
+    """reset(pressure=...) starts the chambers there; bad values raise and change nothing."""
+    plant = PneumaticPlant(n_chambers=2)
+    plant.reset(pressure=[50e3, 20e3])
+    np.testing.assert_allclose(plant.pressure, [50e3, 20e3])
+    with pytest.raises(ValueError):
+        plant.reset(pressure=np.nan)
+    np.testing.assert_allclose(plant.pressure, [50e3, 20e3])
