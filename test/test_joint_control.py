@@ -99,7 +99,7 @@ def test_sliding_mode_is_a_rate_independent_velocity_pi():
         c = SlidingModeController(p)
         t = np.arange(1, int(round(1.0 / dt)) + 1) * dt
         error = 0.01 * t  # ramp error, reference 0.01·t, measurement 0
-        for tk, e in zip(t, error, strict=True):
+        for e in error:
             u = c.update(e, 0.0, dt)
         integral = np.sum(error) * dt
         expected = 0.5 + p.proportional_gain * error[-1] + p.integral_gain * integral

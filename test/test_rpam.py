@@ -130,8 +130,8 @@ def test_moment_arm_eq10_is_distance_from_axis(angle):
     j = AntagonisticJoint()
     L1, L2 = j.mount_axial, j.mount_lateral
     c, s = math.cos(angle), math.sin(angle)
-    for side, (length, arm) in zip((1, -1), zip(j.lengths(angle), j.moment_arms(angle)),
-                                   strict=True):
+    pairs = zip(j.lengths(angle), j.moment_arms(angle), strict=True)
+    for side, (length, arm) in zip((1, -1), pairs, strict=True):
         lower = np.array([side * L2, -L1])
         upper = np.array([c * side * L2 - s * L1, s * side * L2 + c * L1])
         d = upper - lower
