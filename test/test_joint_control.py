@@ -155,3 +155,13 @@ def test_profile_map_matches_a_fresh_calibration():
     angles = steady_sweep(plant, duties)
     fmap = FeedforwardMap.from_dict(section(PROFILE, 'feedforward'))
     assert fmap.residual(angles, duties) < 0.01
+
+
+def test_profile_sections_load():
+    """config/rpam_joint.yaml: controller sections load into the documented defaults."""
+    from softarm_ros.control.pressure import PressureControllerParams
+    from softarm_ros.models.rpam import RPAM
+
+    assert SlidingModeParams.from_yaml('rpam_joint') == SlidingModeParams()
+    assert PressureControllerParams.from_yaml('rpam_joint') == PressureControllerParams()
+    assert RPAM.from_yaml('rpam_joint').rest_length == pytest.approx(0.050)

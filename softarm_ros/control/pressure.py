@@ -55,6 +55,13 @@ class PressureControllerParams:
                              f'{sorted(known)}')
         return cls(**{k: float(v) for k, v in data.items()})
 
+    @classmethod
+    def from_yaml(cls, path) -> 'PressureControllerParams':
+        """Load the ``pressure_controller`` section of a profile."""
+        from softarm_ros.profile import load_profile, section
+
+        return cls.from_dict(section(load_profile(path), 'pressure_controller'))
+
 
 class PressureController:
     """Velocity-form PI per chamber; see the module docstring."""

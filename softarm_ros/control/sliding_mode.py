@@ -93,6 +93,13 @@ class SlidingModeParams:
                              f'{sorted(known)}')
         return cls(**{k: float(v) for k, v in data.items()})
 
+    @classmethod
+    def from_yaml(cls, path) -> 'SlidingModeParams':
+        """Load the ``joint_controller`` section of a profile."""
+        from softarm_ros.profile import load_profile, section
+
+        return cls.from_dict(section(load_profile(path), 'joint_controller'))
+
 
 class SlidingModeController:
     """Eq. (23) (``feedforward=None``: SM) or eq. (25) (with a :class:`FeedforwardMap`: SM+FF).

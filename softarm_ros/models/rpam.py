@@ -253,6 +253,14 @@ class RPAM:
         values = {k: (None if v is None else float(v)) for k, v in data.items()}
         return cls(material=material, **values)
 
+    @classmethod
+    def from_yaml(cls, path) -> 'RPAM':
+        """Load ``joint.geometry.rpam`` of a profile (see config/rpam_joint.yaml)."""
+        from softarm_ros.profile import load_profile, section
+
+        geometry = section(load_profile(path), 'joint').get('geometry') or {}
+        return cls.from_dict(geometry.get('rpam') or {})
+
 
 def _default_joint_actuator() -> RPAM:
     return RPAM().scaled(JOINT_REST_LENGTH)
