@@ -17,8 +17,8 @@ def add_arguments(parser):
     parser.add_argument('--tip-moment', nargs=3, type=float, default=None,
                         metavar=('MX', 'MY', 'MZ'), help='external tip moment [N m], base frame')
     parser.add_argument('--elements', type=int, default=None, metavar='N',
-                        help='1 = the paper\'s single element; N > 1 = co-rotational chain '
-                             '(default: the profile\'s value)')
+                        help='1 = the single element of the paper; N > 1 = co-rotational chain '
+                             '(default: from the profile)')
     parser.add_argument('--points', type=int, default=None, metavar='K',
                         help='also print K backbone samples (chain of K-1 elements)')
     add_json(parser)

@@ -18,9 +18,9 @@ def add_arguments(parser):
                         help='one signed muscle pressure per edge [bar] (sign picks the muscle '
                              'of the antagonistic pair), 0-3 bar, 0.5 bar dead zone')
     parser.add_argument('--corners', choices=('shear', 'paper'), default=None,
-                        help='corner model (default: the profile\'s value)')
+                        help='corner model (default: from the profile)')
     parser.add_argument('--grid', type=int, default=None, metavar='N',
-                        help='surface samples per side (default: the profile\'s value)')
+                        help='surface samples per side (default: from the profile)')
     parser.add_argument('--plot', metavar='PATH', default=None,
                         help='write a 3-D PNG of the edges and the surface')
     add_json(parser)

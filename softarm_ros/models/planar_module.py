@@ -434,7 +434,8 @@ class PlanarModule:
         # Newton on the KKT conditions (quadratic convergence from a warm start) ...
         z = np.concatenate([q0[free], lam0])
         iterations, converged = 0, False
-        for iterations in range(1, self.newton_iterations + 1):
+        for step_count in range(1, self.newton_iterations + 1):
+            iterations = step_count
             F, D = kkt(z)
             if (np.linalg.norm(F[nf:]) * self.edge_length <= 0.01 * self.residual_tolerance
                     and np.linalg.norm(F[:nf]) <= 1e-10):
@@ -508,7 +509,7 @@ class PlanarModule:
         order = np.array([0, 1, 3, 2])  # edges in the [path, arc] order of the walk
         pts = arc_points(self.edge_length, phi[order][:, None], xi)  # (4, samples, 3)
         walked = starts.reshape(4, 1, 3) + pts @ frames.reshape(4, 3, 3).transpose(0, 2, 1)
-        samples = dict(zip(order.tolist(), walked))
+        samples = dict(zip(order.tolist(), walked, strict=True))
         j3 = 0.5 * (Pa + Pb)
         # Eq. 9: joints 1-4 (joint 3 from both paths; they agree to the residual).
         corners = np.array([np.zeros(3), samples[0][-1], j3, samples[3][-1]])
@@ -516,7 +517,8 @@ class PlanarModule:
         edges = np.stack([samples[0], samples[1], samples[2][::-1], samples[3][::-1]])
         ends = np.stack([corners, np.roll(corners, -1, axis=0)], axis=1)  # (4, 2, 3)
         basis = cache['basis']
-        rhs = edges - basis[None, :, 0:1] * ends[:, None, 0] - basis[None, :, 3:4] * ends[:, None, 1]
+        rhs = (edges - basis[None, :, 0:1] * ends[:, None, 0]
+               - basis[None, :, 3:4] * ends[:, None, 1])
         inner = cache['fit'] @ rhs  # eq. 12: B1, B2 (4, 2, 3)
         cp = np.concatenate([ends[:, :1], inner, ends[:, 1:]], axis=1)  # (4, 4, 3)
         fitted = basis @ cp  # eq. 10 (4, samples, 3)

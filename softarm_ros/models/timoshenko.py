@@ -20,8 +20,8 @@ Two solvers share one set of parameters:
 Readings of the paper (all documented in docs/models.md): the signs of K's coupling terms
 follow the textbook element with right-handed rotations; U-hat follows eq. 4 (M = d x F), i.e.
 its second row is -d_x; the elongating force is the resultant A (P1 + P2 + P3) of eq. 3; the
-external moment enters inside C as in eq. 9-10; the curvature of eq. 16-17 is the magnitude of
-the 2-D curvature vector.
+external moment enters inside C as in eq. 9-10; the tip direction of eq. 14 is R(theta) u_z; the
+curvature of eq. 16-17 is the magnitude of the 2-D curvature vector.
 """
 
 from __future__ import annotations
@@ -302,14 +302,21 @@ class TimoshenkoSegment:
                 my += float(m[1])
             ext = cache['C'] @ load  # eq. 9-10, external part
             dx, dy, dz, tx, ty, tz = (a + float(b) for a, b in
-                                      zip((dx, dy, dz, tx, ty, tz), ext))
+                                      zip((dx, dy, dz, tx, ty, tz), ext, strict=True))
         # Eq. 11-12: elongation from the resultant chamber force; F_z is already in dz.
         dl = cache['dl_per_n'] * self.chamber_area * (p1 + p2 + p3)
-        # Eq. 14: O_tip = (Rx(theta_x) + Ry(theta_y)) u_z, normalised in eq. 15.
-        ox, oy, oz = math.sin(ty), -math.sin(tx), math.cos(tx) + math.cos(ty)
-        norm = math.sqrt(ox * ox + oy * oy + oz * oz)
-        x = dx + ox / norm * dl  # eq. 15
-        y = dy + oy / norm * dl
+        # Eq. 14-15: the unit tip direction O_tip. The paper sums Rx(theta_x) + Ry(theta_y); that
+        # agrees with the tip tangent R(theta) u_z for bending in one coordinate plane but breaks
+        # the chambers' 120 deg symmetry, so we use R(theta) u_z (Rodrigues) itself.
+        angle = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if angle > 1e-12:
+            kx, ky, kz = tx / angle, ty / angle, tz / angle
+            sn, vc = math.sin(angle), 1.0 - math.cos(angle)
+            ox, oy = sn * ky + kx * kz * vc, -sn * kx + ky * kz * vc
+        else:
+            ox, oy = ty, -tx
+        x = dx + ox * dl  # eq. 15
+        y = dy + oy * dl
         # Eq. 16-17: z from the curvature magnitude; sin(k s)/k -> s as k -> 0.
         kappa = math.hypot(mx, my) / cache['EI']
         s = self.length + dl
@@ -337,7 +344,8 @@ class TimoshenkoSegment:
         frames = np.broadcast_to(np.eye(3), (n, 3, 3))
         dead = np.any(f_ext != 0.0)
         success, reason, iteration = False, 'fixed-point iteration did not converge', 0
-        for iteration in range(1, max_iterations + 1):
+        for count in range(1, max_iterations + 1):
+            iteration = count
             # Dead tip loads at each element's tip node, in that element's base frame.
             arm = nodes[-1] - nodes[1:]  # (n, 3)
             moment = m_ext + np.cross(arm, f_ext)
@@ -345,6 +353,10 @@ class TimoshenkoSegment:
             local[:, :3] = np.einsum('nji,j->ni', frames, f_ext)
             local[:, 3:] = np.einsum('nji,nj->ni', frames, moment)
             x = (local + act) @ Ce.T  # (n, 6) local [delta, theta]
+            # Co-rotational update: the linear element gives the chord's direction; its length
+            # is the stretched length L/N + delta_z, so the transverse offsets scale with it
+            # (without this the coupling of stretch and bending converges only as 1/N).
+            x[:, :2] *= (1.0 + x[:, 2:3] / le)
             steps = Rotation.from_rotvec(x[:, 3:]).as_matrix()
             new_frames = np.empty((n + 1, 3, 3))
             new_frames[0] = np.eye(3)
