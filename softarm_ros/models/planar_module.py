@@ -22,8 +22,9 @@ Readings (docs/models.md, "Paper 004"):
   leave the plane at alpha = 0).
 * Regulariser: eq. 7 has one solution manifold, so we take the smallest joint rotation,
   min 1/2 |q|^2 subject to P123(q) = P143(q), |q_k| <= pi/2, solved through its first-order
-  (KKT) conditions with ``scipy.optimize.root`` from the previous solution (SLSQP fallback).
-  The minimiser is unique near the flat state and varies continuously with phi.
+  (KKT) conditions by Newton's method with analytic Jacobians and Hessians, warm-started from
+  the previous solution; ``scipy.optimize.root`` (hybr) and SLSQP with the bounds are the
+  fallbacks. The minimiser is unique near the flat state and varies continuously with phi.
 * Corners: with only the paper's eight twists (``corners='paper'``) joints 1, 2, 4 stay rigid
   right angles and joint 3 is a ball joint; then bending edge 2 or edge 3 alone cannot close
   (the chord of the bent edge is shorter than L but must span L). The default
