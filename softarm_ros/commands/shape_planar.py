@@ -45,6 +45,10 @@ def run(args) -> int:
         phi = np.array(args.phi)
     else:
         phi = module.bending_angles(np.array(args.pressures_bar) * BAR)
+        if np.any(np.abs(phi) > np.pi):
+            raise ValueError(f'--pressures-bar {args.pressures_bar} give bending angles '
+                             f'{np.round(phi, 3).tolist()} rad beyond +-pi (eq. 3 passes pi '
+                             'near 2.97 bar)')
     shape = module.solve(phi)
     if args.plot:
         _plot(shape, args.plot)

@@ -146,7 +146,7 @@ def arc_points(edge_length: float, phi, xi: np.ndarray) -> np.ndarray:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PlanarShape:
     """One shape estimate of the module; arrays in metres in the module frame (joint 1).
 
