@@ -90,7 +90,7 @@ def run(quick: bool = False) -> list[dict]:
     rows.append(_row('timoshenko tip_pose, 1 element', time_calls(
         lambda: seg.tip_pose(next(cycle)), repeat), base))
     rows.append(_row('timoshenko backbone, 10 elements', time_calls(
-        lambda: seg.backbone(next(cycle), points=11), 50 if quick else 500), base))
+        lambda: seg.backbone(next(cycle), points=11), 50 if quick else 500)))
 
     module = PlanarModule()
     n = 150 if quick else 1500

@@ -14,7 +14,8 @@ P_MAX = 160e3  # Pa, the paper's largest pressure
 def przemieniecki_element(E, G, A, Iy, Iz, J, L, shear_area_y, shear_area_z):
     """The 12 x 12 3-D Timoshenko beam element in its local frame (x along the beam).
 
-    Przemieniecki, Theory of Matrix Structural Analysis (1968), eq. 5.116: DOF order per node
+    Przemieniecki, Theory of Matrix Structural Analysis (1968), ch. 5 (beam with shear
+    deformation): DOF order per node
     u, v, w, theta_x, theta_y, theta_z; Phi_y = 12 E I_z / (G A_sy L^2), Phi_z likewise.
     """
     py = 12 * E * Iz / (G * shear_area_y * L ** 2)

@@ -248,6 +248,7 @@ class TimoshenkoSegment:
             'mrows': tuple(tuple(float(v) for v in row) for row in moment_per_pa),
             'dl_per_n': self.length / (self.youngs_modulus * self.area),  # eq. 11 [m / N]
             'EI': EI,
+            'element_compliance': {},  # N -> C of one element of length L/N
         }
 
     def _pressures(self, pressures) -> np.ndarray:
@@ -333,7 +334,9 @@ class TimoshenkoSegment:
         f_ext = np.zeros(3) if f_ext is None else f_ext
         m_ext = np.zeros(3) if m_ext is None else m_ext
         le = self.length / n
-        Ce = self.compliance_matrix(le)
+        Ce = self._cache['element_compliance'].get(n)
+        if Ce is None:
+            Ce = self._cache['element_compliance'].setdefault(n, self.compliance_matrix(le))
         # Follower actuation load, identical in every element's own frame (eq. 3-7, 12).
         act = np.zeros(6)
         act[2] = self.chamber_area * float(np.sum(p))
