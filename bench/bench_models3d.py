@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 
 import numpy as np
 
@@ -95,21 +96,25 @@ def run(quick: bool = False) -> list[dict]:
     module = PlanarModule()
     n = 150 if quick else 1500
     phis = _trajectory(n)
-    state = {'k': 0, 'prev': None}
-
-    def warm():
-        state['prev'] = module.solve(phis[state['k'] % n], warm_start=state['prev'])
-        state['k'] += 1
-
-    cold_iter = itertools.cycle(phis)
-    slsqp_iter = itertools.cycle(phis[::max(1, n // 40)])
-    slsqp = time_calls(lambda: _slsqp_fd(module, next(slsqp_iter)), 10 if quick else 60,
-                       warmup=1)
+    # Interleaved in one loop so that load on the shared machine hits all three alike.
+    warm, cold, slsqp = [], [], []
+    prev = None
+    every = max(1, n // 60)
+    for k, phi in enumerate(phis):
+        start = time.perf_counter()
+        prev = module.solve(phi, warm_start=prev)
+        warm.append(time.perf_counter() - start)
+        if k % 3 == 0:
+            start = time.perf_counter()
+            module.solve(phi)
+            cold.append(time.perf_counter() - start)
+        if k % every == 0:
+            start = time.perf_counter()
+            _slsqp_fd(module, phi)
+            slsqp.append(time.perf_counter() - start)
     base = float(np.median(slsqp))
-    rows.append(_row('planar SLSQP + finite differences, cold (baseline)', slsqp))
-    rows.append(_row('planar Newton/KKT, cold start', time_calls(
-        lambda: module.solve(next(cold_iter)), n // 3), base))
-    warm_times = time_calls(warm, n, warmup=0)
-    rows.append(_row('planar Newton/KKT, warm start at 30 Hz', warm_times, base,
+    rows.append(_row('planar SLSQP + finite differences, cold (baseline)', np.array(slsqp)))
+    rows.append(_row('planar Newton/KKT, cold start', np.array(cold), base))
+    rows.append(_row('planar Newton/KKT, warm start at 30 Hz', np.array(warm), base,
                      grid='20x20'))
     return rows
