@@ -101,6 +101,25 @@ def test_mixed_bending_closes(seed):
                                    atol=1e-9)
 
 
+@pytest.mark.parametrize('seed', [4, 5])
+def test_analytic_derivatives_match_central_differences(seed):
+    """The revolute-chain Jacobian and Hessians used by Newton equal central differences of
+    the loop-closure residual (step 1e-5 rad; truncation ~1e-10)."""
+    rng = np.random.default_rng(seed)
+    phi = rng.uniform(-1.2, 1.2, 4)
+    q = rng.uniform(-0.5, 0.5, 10)
+    c, J, H = MODULE._derivatives(phi, q)
+    np.testing.assert_allclose(c, MODULE.closure_residual(phi, q), atol=1e-15)
+    h = 1e-5
+    for k in range(10):
+        dq = np.zeros(10)
+        dq[k] = h
+        cp, Jp, _ = MODULE._derivatives(phi, q + dq)
+        cm, Jm, _ = MODULE._derivatives(phi, q - dq)
+        np.testing.assert_allclose(J[:, k], (cp - cm) / (2 * h), atol=1e-10)
+        np.testing.assert_allclose(H[:, :, k], (Jp - Jm) / (2 * h), atol=1e-9)
+
+
 def test_regulariser_is_the_minimum_norm_solution():
     """The KKT solution is a constrained minimum: a first-order feasible perturbation (in the
     constraint Jacobian's null space, re-projected on the constraint) never lowers |q|."""

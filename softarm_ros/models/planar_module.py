@@ -97,19 +97,6 @@ def _cross_last(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def _rotations(axis: int, angles: np.ndarray) -> np.ndarray:
-    """Batch of rotation matrices (len(angles), 3, 3) about x (0), y (1) or z (2)."""
-    c, s = np.cos(angles), np.sin(angles)
-    out = np.zeros((len(angles), 3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    out[:, axis, axis] = 1.0
-    out[:, i, i] = c
-    out[:, j, j] = c
-    out[:, i, j] = -s
-    out[:, j, i] = s
-    return out
-
-
 def _turn(R: tuple, axis: int, angle: float) -> tuple:
     """Columns of R @ R_axis(angle) for R given as a tuple of its three column 3-tuples."""
     c, s = math.cos(angle), math.sin(angle)
