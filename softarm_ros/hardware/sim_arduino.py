@@ -463,9 +463,12 @@ class SimArduino:
                 if not self._running:
                     return
                 master = self._master
+                # wake up when the next byte is due on the simulated wire, or after one pass
+                due = [q[0][0] for q in (self._rx, self._tx) if q]
+                timeout = min([LOOP_PERIOD] + [max(t - time.monotonic(), 0.0) for t in due])
             if master is not None:
                 try:
-                    select.select([master], [], [], LOOP_PERIOD)
+                    select.select([master], [], [], timeout)
                 except (OSError, ValueError):
                     time.sleep(LOOP_PERIOD)
             else:
