@@ -28,6 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from softarm_ros.control.pressure import PressureController
 from softarm_ros.hardware import protocol as p
 from softarm_ros.hardware.board import HardwareParams
 from softarm_ros.hardware.sim_arduino import SimArduino
@@ -458,3 +459,38 @@ def test_noise_one_byte_in_a_thousand(ros, tmp_path):
 @pytest.mark.slow
 def test_noise_one_byte_in_a_thousand_30s(ros, tmp_path):
     _noise_run(ros, tmp_path, duration=30.0)
+
+
+def test_pressure_loop_reaches_setpoints_through_noise(ros, tmp_path):
+    """Closed loop over the noisy link: the pressure PI (control/pressure.py, one per chamber)
+    on each published pressure, commands back through the bridge to the simulated board.
+    Truth: the setpoints. Tolerance 4 kPa on the 1 s mean (the controller's documented steady
+    error is < 1.5 kPa, the 10-bit sensor step 0.2 kPa, the 30 Hz PWM ripple +-7 kPa)."""
+    setpoints = np.array([60e3, 0.0, 35e3, 0.0])  # [seg1_A, seg1_B, seg2_A, seg2_B]
+    relay = CorruptingRelay(rate=1e-3, seed=5)
+    rig = Rig(str(tmp_path / 'tty'), relay=relay)
+    controller = PressureController(4)
+    last = {'t': None}
+
+    def on_pressure(msg):
+        now = time.monotonic()
+        dt = 0.01 if last['t'] is None else min(max(now - last['t'], 1e-3), 0.05)
+        last['t'] = now
+        rig.probe.publish(controller.update(setpoints, np.asarray(msg.data), dt))
+
+    try:
+        rig.probe.node.create_subscription(Float64MultiArray, 'pressure', on_pressure, 10)
+        assert autostart(rig.bridge)
+        start, deadline = rig.sim.plant.time, time.monotonic() + 60.0
+        while rig.sim.plant.time - start < 4.0 and time.monotonic() < deadline:
+            time.sleep(0.05)  # 3 s to settle, 1 s to average, in simulated time
+        window = [d for t, d in rig.probe.pressure if t > time.monotonic() - 1.0]
+        assert len(window) > 20
+        mean = np.mean(window, axis=0)
+        print(f'\npressure loop through noise: 1 s means {np.round(mean / 1e3, 2)} kPa for '
+              f'setpoints {setpoints / 1e3} kPa')
+        np.testing.assert_allclose(mean, setpoints, atol=4e3)
+        assert relay.corrupted > 0 and rig.sim.rx_errors + rig.bridge._transport.stats.\
+            decode_errors > 0
+    finally:
+        rig.close()
