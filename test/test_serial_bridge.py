@@ -300,10 +300,11 @@ def test_incompatible_protocol_is_refused(tmp_path):
         sim.stop()
 
 
-@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGINT], ids=['SIGKILL', 'SIGINT'])
+@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGINT, signal.SIGTERM],
+                         ids=['SIGKILL', 'SIGINT', 'SIGTERM'])
 def test_host_dies_board_vents(ros, tmp_path, sig):
     """SIGKILL of a bridge process: nothing vents on the host side, the board's watchdog must
-    within 250 ms. SIGINT: the bridge shuts down cleanly and vents on its way out."""
+    within 250 ms. SIGINT, SIGTERM: the bridge shuts down cleanly and vents on its way out."""
     link = str(tmp_path / 'tty')
     sim = SimArduino(link=link, seed=4).start()
     namespace = unique_namespace()
