@@ -285,10 +285,7 @@ def test_parameters_are_validated_and_limits_read_only(rig):
 
 
 def test_incompatible_protocol_is_refused(tmp_path):
-    sim = SimArduino(link=str(tmp_path / 'tty'))
-    sim._hello_original = sim._hello
-    sim._hello = lambda: p.Hello(**{**p.message_fields(sim._hello_original()),
-                                    'protocol_version': p.PROTOCOL_VERSION + 1})
+    sim = SimArduino(link=str(tmp_path / 'tty'), protocol_version=p.PROTOCOL_VERSION + 1)
     sim.start()
     transport = SerialTransport(sim.link, handshake_timeout=1.0).start()
     try:

@@ -92,13 +92,16 @@ class SimArduino:
         Called with each event dict (from the board thread).
     test_commands : bool
         Accept the TestFault message, like firmware built with ``TEST_COMMANDS``.
+    protocol_version : int
+        Version announced in HELLO (another value plays an incompatible firmware).
     """
 
     def __init__(self, hardware: HardwareParams | None = None, link: str = '/tmp/softarm_sim',
                  pneumatics: PneumaticParams | None = None, seed: int = 0,
                  mechanics: Mechanics | None = None,
                  on_event: Callable[[dict], None] | None = None,
-                 test_commands: bool = False) -> None:
+                 test_commands: bool = False,
+                 protocol_version: int = p.PROTOCOL_VERSION) -> None:
         self.hardware = hardware or HardwareParams()
         hw = self.hardware
         base = pneumatics or PneumaticParams()
@@ -111,6 +114,7 @@ class SimArduino:
         self.mechanics = mechanics
         self.on_event = on_event
         self.test_commands = test_commands
+        self.protocol_version = protocol_version
         self.byte_time = BITS_PER_BYTE / hw.baud
         self.events: deque = deque(maxlen=10_000)
         self.applied: deque = deque(maxlen=100_000)  # (time, duties) of every ValveCommand
@@ -265,7 +269,8 @@ class SimArduino:
 
     def _hello(self) -> p.Hello:
         hw = self.hardware
-        return p.Hello(firmware_version=hw.firmware_version, n_valves=hw.valves,
+        return p.Hello(protocol_version=self.protocol_version,
+                       firmware_version=hw.firmware_version, n_valves=hw.valves,
                        n_sensors=hw.sensors, n_encoders=hw.encoders,
                        pwm_frequency=self._config.pwm_frequency,
                        watchdog_ms=self._config.watchdog_ms, reset_cause=self._reset_cause,
