@@ -1,0 +1,528 @@
+"""Extensor McKibben muscles and the four-muscle continuum arm (paper 003, Al-Ibadi et al. 2018).
+
+Paper 003 lost almost every coefficient of its formulas in extraction; the *forms* survive and
+the text states the figures the defaults honour. Every reading is documented in
+``docs/models.md`` (section "Paper 003"). Units are SI: m, Pa, N, rad, kg (payload mass).
+
+* :class:`SigmoidLength` -- eq. 1: the muscle length as a four-parameter logistic in gauge
+  pressure, L(p) = d + (a - d) / (1 + (p / c)^b), with L(0) = a = L0.
+* :class:`ExtensorMuscle` -- eq. 2 (logistic parameters as polynomials in the initial length
+  L0), eq. 3 (extension ratio), eq. 9-11 (extension force, Tondu-Lopez adapted, 45 kPa dead
+  zone, correction factor q(p)), and the load effect of section 6.
+* :class:`ExtensorArm` -- sections 7-8: bending angle of eq. 12 as a function of pressure and
+  payload, bending directions 90, 210, 330 deg, resultant of eq. 13, and the backbone as a
+  constant-curvature arc. Frame: base at the fixed end, z along the undeformed axis; muscle k
+  bends the arm toward azimuth ``directions[k]`` about z (measured from +x).
+
+Chamber order of the arm: ``[central, m1 (90 deg), m2 (210 deg), m3 (330 deg)]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.polynomial import polynomial as P
+
+#: Braid angle at which pressure produces no axial force: tan^2(theta) = 2, 54.74 deg.
+NEUTRAL_BRAID_ANGLE = math.atan(math.sqrt(2.0))
+#: One bar [Pa]: the unit in which q(p) of eq. 10 is read (see docs/models.md).
+BAR = 1.0e5
+
+
+def _finite_positive(name: str, value: float) -> None:
+    if not np.isfinite(value) or value <= 0.0:
+        raise ValueError(f'{name} must be finite and > 0, got {value!r}')
+
+
+def _check_keys(cls: type, data: Mapping[str, Any], what: str) -> None:
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f'unknown {what} parameter(s) {unknown}; known: {sorted(known)}')
+
+
+def _pressure_array(pressure) -> np.ndarray:
+    p = np.asarray(pressure, dtype=float)
+    if not np.all(np.isfinite(p)):
+        raise ValueError('pressure must be finite')
+    return p
+
+
+# --------------------------------------------------------------------------------------------
+# Eq. 1: four-parameter logistic length law of one muscle
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SigmoidLength:
+    """Eq. 1: L(p) = d + (a - d) / (1 + (p / c)^b) for gauge pressure p >= 0.
+
+    ``rest_length`` a [m] is L(0); ``full_length`` d [m] is the asymptote for p -> inf;
+    ``half_pressure`` c [Pa] is where half the extension is reached; ``slope`` b [-] is the
+    logistic (Hill) exponent. With d > a and b > 0 the law is strictly increasing in p.
+    """
+
+    rest_length: float
+    full_length: float
+    half_pressure: float
+    slope: float
+
+    def __post_init__(self) -> None:
+        for name in ('rest_length', 'full_length', 'half_pressure', 'slope'):
+            _finite_positive(name, getattr(self, name))
+        if not self.full_length > self.rest_length:
+            raise ValueError(f'full_length {self.full_length} must exceed rest_length '
+                             f'{self.rest_length} (an extensor lengthens with pressure)')
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> 'SigmoidLength':
+        """Build from a mapping with the four keys; unknown or missing keys raise ValueError."""
+        _check_keys(cls, data, 'sigmoid length')
+        missing = sorted({f.name for f in fields(cls)} - set(data))
+        if missing:
+            raise ValueError(f'sigmoid length parameters missing: {missing}')
+        return cls(**{k: float(v) for k, v in data.items()})
+
+    def as_dict(self) -> dict[str, float]:
+        """The four parameters as a plain dict (SI)."""
+        return {f.name: float(getattr(self, f.name)) for f in fields(self)}
+
+    def length(self, pressure) -> np.ndarray:
+        """Eq. 1: length [m] at gauge pressure [Pa] (any shape; negative p counts as 0)."""
+        p = np.clip(_pressure_array(pressure), 0.0, None)
+        ratio = (p / self.half_pressure) ** self.slope
+        return self.full_length + (self.rest_length - self.full_length) / (1.0 + ratio)
+
+    def pressure(self, length) -> np.ndarray:
+        """Inverse of eq. 1: gauge pressure [Pa] giving ``length`` [m].
+
+        Lengths at or below ``rest_length`` give 0; lengths at or above ``full_length`` give
+        ``inf`` (the asymptote is never reached).
+        """
+        lengths = np.asarray(length, dtype=float)
+        a, d = self.rest_length, self.full_length
+        frac = np.clip((lengths - a) / (d - a), 0.0, 1.0)
+        with np.errstate(divide='ignore'):
+            ratio = frac / (1.0 - frac)
+            return self.half_pressure * ratio ** (1.0 / self.slope)
+
+
+# --------------------------------------------------------------------------------------------
+# One extensor muscle: eq. 2, 3, 9-11 and section 6
+# --------------------------------------------------------------------------------------------
+
+# Eq. 2 defaults (assumptions, docs/models.md): quadratics in L0 [m] through the values chosen
+# for the paper's 20, 30 and 40 cm muscles: maximum extension 42 / 50 / 54 % ("up to 50 %",
+# section 2), half-extension pressure 230 / 210 / 200 kPa and slope 2.0 / 2.2 / 2.3, so that the
+# length is sigmoidal over the 0-500 kPa test range and nearly flat below the 45 kPa dead zone
+# (3 % of the stroke at 45 kPa for the 30 cm muscle).
+DEFAULT_MAX_EXTENSION = (0.14, 1.8, -2.0)  # eps_max(L0) = 0.14 + 1.8 L0 - 2 L0^2
+DEFAULT_HALF_PRESSURE = (300e3, -450e3, 500e3)  # Pa; c(L0)
+DEFAULT_SLOPE = (1.3, 4.5, -5.0)  # b(L0)
+
+
+@dataclass(frozen=True)
+class ExtensorMuscle:
+    """An extensor McKibben muscle (braid angle above 54.7 deg): length, force, load effect.
+
+    Attributes (SI)
+    ---------------
+    rest_length : L0 [m], unpressurised, unloaded length (paper: 0.20, 0.30, 0.40 m).
+    diameter : initial outer diameter 2 r0 [m] (paper: 0.033 m).
+    braid_angle : initial braid angle theta0 [rad] between axis and strand (71.5 deg).
+    dead_zone_pressure : gauge pressure [Pa] below which no extension force develops (eq. 11).
+    correction_rate : k [1/Pa] of q(p) = 1 / (1 + exp(-k p)) (eq. 10 read as a logistic with
+        the paper's 0.5 per bar, i.e. 5e-6 per Pa).
+    max_extension, half_pressure, slope : eq. 2, ascending polynomial coefficients in L0 [m]
+        of the maximum extension ratio eps_max, of c [Pa] and of b.
+    sigmoid : a calibrated eq.-1 law (from ``softarm calibrate extensor``) used instead of
+        eq. 2 when given; its ``rest_length`` must equal ``rest_length``.
+    crossover_load : payload mass [kg] at which the length no longer depends on pressure
+        (section 6, Fig. 14: "all lines intersect around 3.5 kg").
+    crossover_length : muscle length [m] at the crossover; ``None`` = the length at which the
+        braid reaches the neutral angle 54.7 deg, L0 cos(54.7 deg) / cos(theta0).
+    """
+
+    rest_length: float = 0.30
+    diameter: float = 0.033
+    braid_angle: float = math.radians(71.5)
+    dead_zone_pressure: float = 45e3
+    correction_rate: float = 0.5 / BAR
+    max_extension: tuple[float, ...] = DEFAULT_MAX_EXTENSION
+    half_pressure: tuple[float, ...] = DEFAULT_HALF_PRESSURE
+    slope: tuple[float, ...] = DEFAULT_SLOPE
+    sigmoid: SigmoidLength | None = None
+    crossover_load: float = 3.5
+    crossover_length: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ('rest_length', 'diameter', 'correction_rate', 'crossover_load'):
+            _finite_positive(name, getattr(self, name))
+        if not NEUTRAL_BRAID_ANGLE < self.braid_angle < math.pi / 2:
+            raise ValueError(f'braid_angle {self.braid_angle!r} rad must lie between the '
+                             f'neutral angle {NEUTRAL_BRAID_ANGLE:.4f} rad (54.7 deg) and pi/2 '
+                             f'for an extensor muscle')
+        if not np.isfinite(self.dead_zone_pressure) or self.dead_zone_pressure < 0.0:
+            raise ValueError('dead_zone_pressure must be finite and >= 0')
+        for name in ('max_extension', 'half_pressure', 'slope'):
+            coeffs = tuple(float(c) for c in getattr(self, name))
+            if not coeffs or not np.all(np.isfinite(coeffs)):
+                raise ValueError(f'{name} needs at least one finite coefficient')
+            object.__setattr__(self, name, coeffs)
+        if self.sigmoid is not None:
+            if not math.isclose(self.sigmoid.rest_length, self.rest_length, rel_tol=1e-9):
+                raise ValueError(f'sigmoid.rest_length {self.sigmoid.rest_length} differs from '
+                                 f'rest_length {self.rest_length}')
+        else:
+            self.length_law()  # validates eq. 2 at this L0 (raises ValueError if unphysical)
+        if self.crossover_length is not None:
+            _finite_positive('crossover_length', self.crossover_length)
+
+    # ---- construction ------------------------------------------------------------------
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> 'ExtensorMuscle':
+        """Build from an ``extensor`` profile section; unknown keys raise ``ValueError``."""
+        _check_keys(cls, data, 'extensor')
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if key in ('max_extension', 'half_pressure', 'slope'):
+                kwargs[key] = tuple(float(v) for v in np.atleast_1d(value))
+            elif key == 'sigmoid':
+                kwargs[key] = None if value is None else SigmoidLength.from_dict(value)
+            elif key == 'crossover_length':
+                kwargs[key] = None if value is None else float(value)
+            else:
+                kwargs[key] = float(value)
+        return cls(**kwargs)
+
+    @classmethod
+    def from_yaml(cls, path) -> 'ExtensorMuscle':
+        """Load the ``extensor`` section of a profile (path or name in ``config/``)."""
+        from softarm_ros.profile import load_profile, section
+
+        return cls.from_dict(section(load_profile(path), 'extensor'))
+
+    def with_length(self, rest_length: float) -> 'ExtensorMuscle':
+        """The same construction (diameter, braid, eq. 2 polynomials) at another L0 [m]."""
+        return replace(self, rest_length=float(rest_length), sigmoid=None)
+
+    # ---- eq. 1-3: length ---------------------------------------------------------------
+
+    def length_law(self) -> SigmoidLength:
+        """Eq. 2: the eq.-1 logistic of this muscle (the calibrated one if set)."""
+        if self.sigmoid is not None:
+            return self.sigmoid
+        L0 = self.rest_length
+        eps_max = float(P.polyval(L0, self.max_extension))
+        half = float(P.polyval(L0, self.half_pressure))
+        slope = float(P.polyval(L0, self.slope))
+        if eps_max <= 0.0 or half <= 0.0 or slope <= 0.0:
+            raise ValueError(f'eq. 2 polynomials give unphysical parameters at L0 = {L0} m: '
+                             f'eps_max={eps_max:.4g}, c={half:.4g} Pa, b={slope:.4g}')
+        return SigmoidLength(L0, L0 * (1.0 + eps_max), half, slope)
+
+    def free_length(self, pressure) -> np.ndarray:
+        """Eq. 1-2: unloaded length [m] at gauge pressure [Pa] (any shape)."""
+        return self.length_law().length(pressure)
+
+    def extension_ratio(self, length) -> np.ndarray:
+        """Eq. 3: eps = (L - L0) / L0 (dimensionless, positive when extended)."""
+        return (np.asarray(length, dtype=float) - self.rest_length) / self.rest_length
+
+    # ---- eq. 9-11: force ---------------------------------------------------------------
+
+    @property
+    def radius(self) -> float:
+        """Initial radius r0 [m]."""
+        return 0.5 * self.diameter
+
+    @property
+    def force_alpha(self) -> float:
+        """Eq. 9: alpha = 3 / tan^2(theta0) (Tondu-Lopez a)."""
+        return 3.0 / math.tan(self.braid_angle) ** 2
+
+    @property
+    def force_beta(self) -> float:
+        """Eq. 9: beta = 1 / sin^2(theta0) (Tondu-Lopez b)."""
+        return 1.0 / math.sin(self.braid_angle) ** 2
+
+    def correction_factor(self, pressure) -> np.ndarray:
+        """Eq. 10: q(p) = 1 / (1 + exp(-k p)), rising from 1/2 towards 1 (perfect cylinder)."""
+        p = np.clip(_pressure_array(pressure), 0.0, None)
+        return 1.0 / (1.0 + np.exp(-self.correction_rate * p))
+
+    def force(self, pressure, extension_ratio) -> np.ndarray:
+        """Eq. 11: extension (pushing) force [N] at gauge pressure [Pa] and extension ratio eps.
+
+        f = 0 for p <= p_dz;  f = pi r0^2 (p - p_dz) [beta - alpha (1 + q(p) eps)^2] above,
+        the Tondu-Lopez law F = pi r0^2 p [a (1 - k kappa)^2 - b] with the contraction ratio
+        kappa = -eps, the sign turned so that a pushing force is positive, the pressure
+        shifted by the dead zone and k = q(p). Negative values mean the muscle pulls (it is
+        stretched beyond its free extension). Inputs broadcast.
+        """
+        p = _pressure_array(pressure)
+        eps = np.asarray(extension_ratio, dtype=float)
+        q = self.correction_factor(p)
+        bracket = self.force_beta - self.force_alpha * (1.0 + q * eps) ** 2
+        active = np.clip(p - self.dead_zone_pressure, 0.0, None)
+        return math.pi * self.radius ** 2 * active * bracket
+
+    def blocked_force(self, pressure) -> np.ndarray:
+        """Eq. 11 at eps = 0 (muscle held at L0) [N]."""
+        return self.force(pressure, 0.0)
+
+    # ---- section 6: load ---------------------------------------------------------------
+
+    @property
+    def neutral_length(self) -> float:
+        """Length [m] at which the braid reaches 54.7 deg: L0 cos(54.7 deg) / cos(theta0).
+
+        From eq. 7 with constant strand length b: L = b cos(theta).
+        """
+        return self.rest_length * math.cos(NEUTRAL_BRAID_ANGLE) / math.cos(self.braid_angle)
+
+    def loaded_length(self, pressure, load) -> np.ndarray:
+        """Section 6: length [m] at gauge pressure [Pa] carrying a hanging mass ``load`` [kg].
+
+        Model (docs/models.md): for every pressure the length is linear in the load and all
+        lines pass through (crossover_load, crossover_length), Fig. 14:
+        L(p, w) = L(p) + (L* - L(p)) w / w*. Below w* a load lengthens the muscle, more at low
+        pressure; above w* raising the pressure shortens it (the muscle acts as a contractor,
+        Fig. 15). Inputs broadcast; ``load`` must be >= 0.
+        """
+        w = np.asarray(load, dtype=float)
+        if np.any(~np.isfinite(w)) or np.any(w < 0.0):
+            raise ValueError('load must be finite and >= 0 kg')
+        free = self.free_length(pressure)
+        cross = self.neutral_length if self.crossover_length is None else self.crossover_length
+        return free + (cross - free) * w / self.crossover_load
+
+    def as_dict(self) -> dict[str, Any]:
+        """Parameters as plain YAML-ready values (SI)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, SigmoidLength):
+                value = value.as_dict()
+            elif isinstance(value, tuple):
+                value = [float(v) for v in value]
+            out[f.name] = value
+        return out
+
+
+# --------------------------------------------------------------------------------------------
+# Sections 7-8: the four-muscle continuum arm
+# --------------------------------------------------------------------------------------------
+
+def _default_directions() -> tuple[float, float, float]:
+    return tuple(math.radians(a) for a in (90.0, 210.0, 330.0))
+
+
+@dataclass(frozen=True)
+class ArmPose:
+    """Forward kinematics of the extensor arm for one pressure set.
+
+    ``bending`` [rad] is the tip tangent angle from +z (the arc's total turning, eq. 13
+    magnitude); ``direction`` [rad] is the azimuth about z toward which it bends (eq. 13
+    angle); ``length`` [m] is the backbone arc length; ``tip`` (3,) [m] the tip position and
+    ``rotation`` (3, 3) the tip frame (columns: x, y, z axes in the base frame).
+    """
+
+    bending: float
+    direction: float
+    length: float
+    tip: np.ndarray
+    rotation: np.ndarray
+
+
+@dataclass(frozen=True)
+class ExtensorArm:
+    """Four extensor muscles in parallel (section 7): one central, three at 120 deg.
+
+    Attributes (SI; payload as mass in kg)
+    --------------------------------------
+    muscle : the (identical) 30 cm muscles.
+    muscle_offset : distance [m] of the outer muscles from the central one (paper: 0.03 m).
+    directions : bending azimuths [rad] of muscles 1, 2, 3 (paper: 90, 210, 330 deg).
+    onset_pressure : the arm starts to bend when a muscle reaches this gauge pressure [Pa]
+        (paper: 80 kPa).
+    saturation_pressure : the bending angle is constant (delta_max) above this [Pa] (520 kPa).
+    bending_max, bending_half_pressure, bending_slope, bending_asymmetry : eq. 12 parameters
+        as ascending polynomials in the payload w [kg]: amplitude A(w) [rad], c(w) [Pa], d(w),
+        e(w) of delta = A (1 - [1 + (x / c)^d]^-e), x = clip(p, onset, saturation) - onset.
+    max_load : payload range [kg] in which eq. 12 holds (the paper tests 0-0.5 kg).
+    """
+
+    muscle: ExtensorMuscle = field(default_factory=ExtensorMuscle)
+    muscle_offset: float = 0.03
+    directions: tuple[float, float, float] = field(default_factory=_default_directions)
+    onset_pressure: float = 80e3
+    saturation_pressure: float = 520e3
+    # Unloaded: A = 52.0 deg, c = 200 kPa, d = 2.5, e = 1 -> 45.0 deg at 500 kPa; a payload
+    # lowers the amplitude (to 55 % at 0.5 kg) and stiffens the response (Table 2, Fig. 20).
+    bending_max: tuple[float, ...] = (math.radians(52.0), -math.radians(46.8))
+    bending_half_pressure: tuple[float, ...] = (200e3, 120e3)
+    bending_slope: tuple[float, ...] = (2.5,)
+    bending_asymmetry: tuple[float, ...] = (1.0,)
+    max_load: float = 0.5
+
+    def __post_init__(self) -> None:
+        _finite_positive('muscle_offset', self.muscle_offset)
+        if len(self.directions) != 3:
+            raise ValueError('directions needs three azimuths (muscles 1, 2, 3)')
+        object.__setattr__(self, 'directions', tuple(float(a) for a in self.directions))
+        if not 0.0 <= self.onset_pressure < self.saturation_pressure:
+            raise ValueError('need 0 <= onset_pressure < saturation_pressure')
+        if not np.isfinite(self.max_load) or self.max_load < 0.0:
+            raise ValueError('max_load must be finite and >= 0')
+        for name in ('bending_max', 'bending_half_pressure', 'bending_slope',
+                     'bending_asymmetry'):
+            coeffs = tuple(float(c) for c in getattr(self, name))
+            if not coeffs or not np.all(np.isfinite(coeffs)):
+                raise ValueError(f'{name} needs at least one finite coefficient')
+            object.__setattr__(self, name, coeffs)
+        for w in (0.0, self.max_load):
+            self._bending_params(w)  # validates positivity over the load range
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any],
+                  muscle: ExtensorMuscle | None = None) -> 'ExtensorArm':
+        """Build from an ``extensor_arm`` section (``directions`` may be given in degrees as
+        ``directions_deg``); ``muscle`` defaults to the 30 cm muscle."""
+        data = dict(data)
+        if 'directions_deg' in data:
+            if 'directions' in data:
+                raise ValueError('give directions or directions_deg, not both')
+            data['directions'] = [math.radians(float(a)) for a in data.pop('directions_deg')]
+        if 'muscle' in data:
+            raise ValueError('the arm muscle comes from the "extensor" section')
+        _check_keys(cls, data, 'extensor_arm')
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if isinstance(value, (list, tuple)):
+                kwargs[key] = tuple(float(v) for v in value)
+            else:
+                kwargs[key] = float(value)
+        return cls(muscle=muscle or ExtensorMuscle(), **kwargs)
+
+    @classmethod
+    def from_yaml(cls, path) -> 'ExtensorArm':
+        """Load sections ``extensor`` (the muscle) and ``extensor_arm`` of a profile."""
+        from softarm_ros.profile import load_profile, section
+
+        profile = load_profile(path)
+        return cls.from_dict(section(profile, 'extensor_arm'),
+                             muscle=ExtensorMuscle.from_dict(section(profile, 'extensor')))
+
+    # ---- eq. 12 ------------------------------------------------------------------------
+
+    def _bending_params(self, load: float) -> tuple[float, float, float, float]:
+        if not np.isfinite(load) or not 0.0 <= load <= self.max_load + 1e-12:
+            raise ValueError(f'load {load!r} kg outside the range of eq. 12 '
+                             f'(0..{self.max_load} kg)')
+        values = tuple(float(P.polyval(load, c)) for c in (
+            self.bending_max, self.bending_half_pressure, self.bending_slope,
+            self.bending_asymmetry))
+        if min(values) <= 0.0:
+            raise ValueError(f'eq. 12 polynomials give non-positive parameters at load {load} '
+                             f'kg: {values}')
+        return values
+
+    def bending_angle(self, pressure, load: float = 0.0) -> np.ndarray:
+        """Eq. 12: bending angle [rad] caused by one outer muscle at gauge pressure [Pa].
+
+        Zero up to ``onset_pressure``, rising sigmoidally, constant above
+        ``saturation_pressure``. ``load`` is the payload mass [kg] at the tip.
+        """
+        amplitude, half, slope, asym = self._bending_params(float(load))
+        p = _pressure_array(pressure)
+        x = np.clip(p, self.onset_pressure, self.saturation_pressure) - self.onset_pressure
+        return amplitude * (1.0 - (1.0 + (x / half) ** slope) ** (-asym))
+
+    def max_bending(self, load: float = 0.0) -> float:
+        """delta_max(w) [rad]: the bending at saturation (Table 2)."""
+        return float(self.bending_angle(self.saturation_pressure, load))
+
+    # ---- eq. 13 ------------------------------------------------------------------------
+
+    def _pressures(self, pressures) -> np.ndarray:
+        p = np.asarray(pressures, dtype=float).reshape(-1)
+        if p.shape != (4,):
+            raise ValueError(f'expected 4 pressures [central, m1, m2, m3] in Pa, got {p.size}')
+        if not np.all(np.isfinite(p)):
+            raise ValueError('pressures must be finite')
+        return p
+
+    def bending_vector(self, pressures, load: float = 0.0) -> np.ndarray:
+        """Eq. 13: sum of delta_k (cos phi_k, sin phi_k) over muscles 1-3 [rad], shape (2,)."""
+        p = self._pressures(pressures)
+        deltas = self.bending_angle(p[1:], load)
+        phi = np.asarray(self.directions)
+        return np.array([deltas @ np.cos(phi), deltas @ np.sin(phi)])
+
+    def resultant_bending(self, pressures, load: float = 0.0) -> tuple[float, float]:
+        """Eq. 13: (bending angle delta [rad], direction theta [rad] in (-pi, pi]).
+
+        The direction of a straight arm (delta = 0) is reported as 0.
+        """
+        vx, vy = self.bending_vector(pressures, load)
+        delta = math.hypot(vx, vy)
+        return delta, (math.atan2(vy, vx) if delta > 1e-12 else 0.0)
+
+    # ---- constant-curvature backbone ---------------------------------------------------
+
+    def backbone_length(self, pressures, load: float = 0.0) -> float:
+        """Arc length [m]: mean of the four muscles' lengths, each carrying a quarter of the
+        payload (least-squares compromise of equally stiff muscles on one arc, whose outer
+        lengths average to the axis length)."""
+        p = self._pressures(pressures)
+        return float(np.mean(self.muscle.loaded_length(p, 0.25 * float(load))))
+
+    def pose(self, pressures, load: float = 0.0) -> ArmPose:
+        """Tip position and frame of the constant-curvature arc (base frame, z along axis)."""
+        delta, theta = self.resultant_bending(pressures, load)
+        length = self.backbone_length(pressures, load)
+        points, frames = _arc(length, delta, theta, np.array([1.0]))
+        return ArmPose(delta, theta, length, points[-1], frames[-1])
+
+    def backbone(self, pressures, load: float = 0.0, samples: int = 21) -> np.ndarray:
+        """Backbone points [m], shape (samples, 3), base (origin) first, tip last."""
+        return self.backbone_frames(pressures, load, samples)[0]
+
+    def backbone_frames(self, pressures, load: float = 0.0,
+                        samples: int = 21) -> tuple[np.ndarray, np.ndarray]:
+        """Backbone points (K, 3) [m] and frames (K, 3, 3) (columns x, y, z; z tangent)."""
+        if int(samples) < 2:
+            raise ValueError(f'samples must be >= 2, got {samples}')
+        delta, theta = self.resultant_bending(pressures, load)
+        length = self.backbone_length(pressures, load)
+        return _arc(length, delta, theta, np.linspace(0.0, 1.0, int(samples)))
+
+
+def _arc(length: float, delta: float, theta: float,
+         fractions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-curvature arc of ``length`` turning by ``delta`` toward azimuth ``theta``.
+
+    At arc fraction u the tangent has turned by phi = delta u; the point lies at radial
+    distance length (1 - cos phi) / delta and height length sin(phi) / delta (limits u length
+    and 0 for a straight arc). The frame is the base frame rotated by phi about the axis
+    n = (-sin theta, cos theta, 0). Returns points (K, 3) and frames (K, 3, 3).
+    """
+    phi = delta * fractions
+    s = length * fractions
+    # sin(phi)/phi and (1 - cos(phi))/phi, both well-behaved at phi -> 0.
+    sinc = np.sinc(phi / math.pi)
+    versine = np.where(np.abs(phi) > 1e-6, (1.0 - np.cos(phi)) / np.where(phi == 0, 1, phi),
+                       0.5 * phi)
+    radial = s * versine
+    ct, st = math.cos(theta), math.sin(theta)
+    points = np.stack([radial * ct, radial * st, s * sinc], axis=-1)
+    # Rodrigues rotation about n by phi, vectorised over samples.
+    n = np.array([-st, ct, 0.0])
+    cross = np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
+    c, sn = np.cos(phi)[:, None, None], np.sin(phi)[:, None, None]
+    frames = c * np.eye(3) + sn * cross + (1.0 - c) * np.outer(n, n)
+    return points, frames
