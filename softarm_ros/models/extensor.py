@@ -526,3 +526,71 @@ def _arc(length: float, delta: float, theta: float,
     c, sn = np.cos(phi)[:, None, None], np.sin(phi)[:, None, None]
     frames = c * np.eye(3) + sn * cross + (1.0 - c) * np.outer(n, n)
     return points, frames
+
+
+# --------------------------------------------------------------------------------------------
+# Calibration of eq. 1 from measured (pressure, length) pairs
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SigmoidFit:
+    """Result of :func:`fit_sigmoid_length`: the law, its 1-sigma parameter errors (same
+    keys as :meth:`SigmoidLength.as_dict`), RMS residual [m], ``success`` and ``reason``."""
+
+    law: SigmoidLength | None
+    stderr: dict[str, float]
+    rms: float
+    success: bool
+    reason: str
+
+
+def fit_sigmoid_length(pressure, length, rest_length: float | None = None) -> SigmoidFit:
+    """Fit eq. 1 to measured gauge pressures [Pa] and lengths [m] (1-D, same size, >= 5).
+
+    ``rest_length`` fixes a = L0 when the unpressurised length is known; otherwise it is
+    fitted. Uses ``scipy.optimize.curve_fit`` (trust-region reflective, bounded). Does not
+    raise on non-convergence: ``success`` is False and ``reason`` says why.
+    """
+    from scipy.optimize import curve_fit
+
+    p = np.asarray(pressure, dtype=float).reshape(-1)
+    L = np.asarray(length, dtype=float).reshape(-1)
+    if p.shape != L.shape:
+        raise ValueError(f'pressure and length need the same size, got {p.size} and {L.size}')
+    if p.size < 5:
+        raise ValueError(f'need at least 5 (pressure, length) pairs, got {p.size}')
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(L))):
+        raise ValueError('pressure and length must be finite')
+    if np.any(p < 0.0) or np.any(L <= 0.0):
+        raise ValueError('pressures must be >= 0 Pa (gauge) and lengths > 0 m')
+    if np.ptp(p) <= 0.0:
+        raise ValueError('pressures must not all be equal')
+    a0 = float(L[np.argmin(p)]) if rest_length is None else float(rest_length)
+    d0 = max(float(L.max()), a0 * 1.01) + 0.05 * max(float(np.ptp(L)), 1e-3)
+    mid = a0 + 0.5 * (d0 - a0)
+    c0 = float(np.interp(mid, np.sort(L), p[np.argsort(L)])) or float(np.median(p))
+    c0 = max(c0, 1e3)
+
+    def law(pp, *params):
+        a = rest_length if rest_length is not None else params[0]
+        d, c, b = params[-3:]
+        return d + (a - d) / (1.0 + (np.clip(pp, 0.0, None) / c) ** b)
+
+    guess = ([a0] if rest_length is None else []) + [d0, c0, 3.0]
+    lower = ([0.0] if rest_length is None else []) + [0.0, 1.0, 0.2]
+    upper = ([np.inf] if rest_length is None else []) + [np.inf, 1e8, 20.0]
+    try:
+        params, cov = curve_fit(law, p, L, p0=guess, bounds=(lower, upper), maxfev=20000)
+    except (RuntimeError, ValueError) as exc:
+        return SigmoidFit(None, {}, float('nan'), False, str(exc))
+    values = ([] if rest_length is None else [float(rest_length)]) + [float(v) for v in params]
+    errors = np.sqrt(np.clip(np.diag(cov), 0.0, None)) if np.all(np.isfinite(cov)) else \
+        np.full(len(params), np.nan)
+    errors = ([] if rest_length is None else [0.0]) + [float(e) for e in errors]
+    names = ('rest_length', 'full_length', 'half_pressure', 'slope')
+    try:
+        fitted = SigmoidLength(*values)
+    except ValueError as exc:
+        return SigmoidFit(None, {}, float('nan'), False, f'fit is unphysical: {exc}')
+    rms = float(np.sqrt(np.mean((fitted.length(p) - L) ** 2)))
+    return SigmoidFit(fitted, dict(zip(names, errors, strict=True)), rms, True, 'converged')

@@ -247,7 +247,7 @@ def plateau_errors(run: ClosedLoopRun, frequency: float, settled: float = 0.3
     ``settled`` fraction of the plateau minus the reference. Incomplete plateaus are skipped.
     """
     half = 0.5 / frequency
-    index = np.floor(run.t / half - 1e-9).astype(int)
+    index = np.floor(run.t / half + 1e-9).astype(int)  # t in [j half, (j+1) half) -> j
     errors = []
     for j in range(int(np.floor(run.t[-1] / half + 1e-9))):
         start = j * half

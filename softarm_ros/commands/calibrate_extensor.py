@@ -1,0 +1,80 @@
+"""``softarm calibrate extensor``: fit the eq.-1 length law to measured (pressure, length) pairs.
+
+The CSV needs a header with the columns ``pressure`` [Pa, gauge] and ``length`` [m]; other
+columns are ignored. The result is written as an ``extensor`` profile section (YAML) whose
+``sigmoid`` entry replaces the eq.-2 defaults for this muscle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+
+import numpy as np
+
+from softarm_ros.commands._common import add_config, add_json, print_json, print_table
+
+COMMAND = ('calibrate', 'extensor')
+HELP = 'fit the extensor length model (paper 003, eq. 1) to a CSV of pressure,length'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags: --csv DATA, --config PROFILE, --out YAML, --fix-rest-length, --json."""
+    parser.add_argument('--csv', required=True, metavar='DATA',
+                        help='CSV with header columns pressure [Pa gauge] and length [m]')
+    add_config(parser, 'extensor_muscle')
+    parser.add_argument('--out', metavar='YAML',
+                        help='write the fitted extensor section here (default: print it)')
+    parser.add_argument('--fix-rest-length', action='store_true',
+                        help='keep L(0) = rest_length of the profile instead of fitting it')
+    add_json(parser)
+
+
+def read_pressure_length(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Columns ``pressure`` and ``length`` of a CSV file as float arrays."""
+    try:
+        with open(path, newline='', encoding='utf-8') as stream:
+            rows = list(csv.DictReader(stream))
+    except OSError as exc:
+        raise ValueError(f'cannot read {path}: {exc}') from exc
+    if not rows or not {'pressure', 'length'} <= set(rows[0]):
+        raise ValueError(f'{path}: needs a header with columns "pressure" and "length"')
+    try:
+        return (np.array([float(r['pressure']) for r in rows]),
+                np.array([float(r['length']) for r in rows]))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{path}: non-numeric pressure or length ({exc})') from exc
+
+
+def run(args: argparse.Namespace) -> int:
+    """Fit, print the parameters and write (or print) the YAML section."""
+    import yaml
+
+    from softarm_ros.models.extensor import ExtensorMuscle, fit_sigmoid_length
+    from softarm_ros.profile import load_profile, section
+
+    base = ExtensorMuscle.from_dict(section(load_profile(args.config), 'extensor'))
+    pressure, length = read_pressure_length(args.csv)
+    fit = fit_sigmoid_length(pressure, length,
+                             base.rest_length if args.fix_rest_length else None)
+    if not fit.success:
+        raise ValueError(f'calibration failed: {fit.reason}')
+    law = fit.law.as_dict()
+    section_out = {'extensor': {**{k: v for k, v in base.as_dict().items()
+                                   if k not in ('sigmoid', 'rest_length')},
+                                'rest_length': law['rest_length'], 'sigmoid': law}}
+    text = yaml.safe_dump(section_out, sort_keys=False)
+    if args.out:
+        with open(args.out, 'w', encoding='utf-8') as stream:
+            stream.write('# softarm calibrate extensor: eq. 1 fitted to ' + args.csv + '\n')
+            stream.write(text)
+    if args.json:
+        print_json({'parameters': law, 'stderr': fit.stderr, 'rms': fit.rms,
+                    'samples': int(pressure.size), 'out': args.out})
+        return 0
+    print_table([[k, law[k], fit.stderr[k]] for k in law], header=['parameter', 'value',
+                                                                    'stderr'])
+    print(f'rms residual {fit.rms * 1e3:.3g} mm over {pressure.size} samples')
+    if not args.out:
+        print(text, end='')
+    return 0

@@ -1,0 +1,98 @@
+"""``softarm train narma``: identify the NARMA-L2 model of an extensor muscle and save it (.npz).
+
+Without ``--csv`` the identification data come from the simulated plant of the profile
+(random duty steps, section ``narma`` of the profile); with ``--csv`` from a log with the
+columns ``duty`` (0..1, held over the sample that ends at the row's length) and ``length``
+[m], one row per sample, e.g. the output of ``softarm sim extensor``.
+
+The shipped model was made with:
+``softarm train narma --config config/extensor_muscle.yaml --seed 0
+--out softarm_ros/data/narma_30cm.npz``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from dataclasses import replace
+
+import numpy as np
+
+from softarm_ros.commands._common import add_config, add_json, print_json, print_table
+
+COMMAND = ('train', 'narma')
+HELP = 'train the NARMA-L2 extensor length controller (paper 003, sec. 4)'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags: --config, --out, --seed, --csv, --duration, --max-iterations, --json."""
+    add_config(parser, 'extensor_muscle')
+    parser.add_argument('--out', required=True, metavar='MODEL.npz', help='model file to write')
+    parser.add_argument('--seed', type=int, default=None,
+                        help='seed of the weights, the duty steps and the sensor '
+                             '(default: narma.seed of the profile)')
+    parser.add_argument('--csv', metavar='LOG', help='train on logged duty,length rows instead')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='identification experiment length [s] (default: profile)')
+    parser.add_argument('--max-iterations', type=int, default=None,
+                        help='Levenberg-Marquardt evaluations (default: profile)')
+    add_json(parser)
+
+
+def read_duty_length(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """A log's (duties (N,), lengths (N + 1,)): row k's duty led to row k's length."""
+    try:
+        with open(path, newline='', encoding='utf-8') as stream:
+            rows = list(csv.DictReader(stream))
+    except OSError as exc:
+        raise ValueError(f'cannot read {path}: {exc}') from exc
+    if not rows or not {'duty', 'length'} <= set(rows[0]):
+        raise ValueError(f'{path}: needs a header with columns "duty" and "length"')
+    try:
+        duty = np.array([float(r['duty']) for r in rows])
+        length = np.array([float(r['length']) for r in rows])
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{path}: non-numeric duty or length ({exc})') from exc
+    # Row k holds the duty applied before the length was read: pair duty k with length
+    # k-1 before and length k after; the first length has no known predecessor.
+    return duty[1:], length
+
+
+def training_config(profile, seed, duration, max_iterations):
+    """The profile's ``narma`` section with the command-line overrides applied."""
+    from softarm_ros.control.narma_l2 import NarmaConfig
+
+    config = NarmaConfig.from_dict(profile.get('narma') or {})
+    overrides = {k: v for k, v in (('seed', seed), ('duration', duration),
+                                   ('max_iterations', max_iterations)) if v is not None}
+    return replace(config, **overrides)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Identify (or read) the data, train, save, print the report."""
+    from softarm_ros.control.narma_l2 import identification_data, train_narma
+    from softarm_ros.profile import load_profile
+    from softarm_ros.sim.extensor import ExtensorPlant
+
+    profile = load_profile(args.config)
+    config = training_config(profile, args.seed, args.duration, args.max_iterations)
+    if args.csv:
+        duties, lengths = read_duty_length(args.csv)
+        source = args.csv
+    else:
+        plant = ExtensorPlant.from_profile(profile, seed=config.seed)
+        duties, lengths = identification_data(plant.step, plant.measure(), config)
+        source = f'simulated plant of {profile["_path"]}'
+    model, report = train_narma(duties, lengths, config)
+    model.info.update({'source': source, 'profile': str(profile['_path']),
+                       'seconds': report.seconds})
+    model.save(args.out)
+    result = {'out': args.out, 'source': source, 'samples': report.samples,
+              'train_rms': report.train_rms, 'held_out_rms': report.held_out_rms,
+              'evaluations': report.evaluations, 'seconds': report.seconds,
+              'success': report.success, 'reason': report.reason}
+    if args.json:
+        print_json(result)
+    else:
+        print_table([[k, v] for k, v in result.items()], header=['', 'value'])
+    return 0
