@@ -117,7 +117,7 @@ class SigmoidLength:
 # for the paper's 20, 30 and 40 cm muscles: maximum extension 42 / 50 / 54 % ("up to 50 %",
 # section 2), half-extension pressure 230 / 210 / 200 kPa and slope 2.0 / 2.2 / 2.3, so that the
 # length is sigmoidal over the 0-500 kPa test range and nearly flat below the 45 kPa dead zone
-# (3 % of the stroke at 45 kPa for the 30 cm muscle).
+# (3.3 % of the stroke at 45 kPa for the 30 cm muscle).
 DEFAULT_MAX_EXTENSION = (0.14, 1.8, -2.0)  # eps_max(L0) = 0.14 + 1.8 L0 - 2 L0^2
 DEFAULT_HALF_PRESSURE = (300e3, -450e3, 500e3)  # Pa; c(L0)
 DEFAULT_SLOPE = (1.3, 4.5, -5.0)  # b(L0)
