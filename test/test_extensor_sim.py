@@ -103,3 +103,32 @@ def test_plateau_errors_of_perfect_tracking_are_zero():
     run = run_closed_loop(plant, Oracle(), step_reference(0.30, 0.30, 0.5), 4.0, 0.1)
     np.testing.assert_allclose(plateau_errors(run, 0.5), 0.0, atol=1e-12)
     assert plateau_errors(run, 0.5).size == 4
+
+
+def test_arm_plant_equal_duties_give_straight_arm():
+    """Four identical valves at equal duty -> equal pressures -> no bending (eq. 13)."""
+    from softarm_ros.sim.extensor import ExtensorArmPlant
+
+    plant = ExtensorArmPlant()
+    for _ in range(20):
+        measured = plant.step([0.5] * 4, 0.1)
+    np.testing.assert_allclose(plant.pressure, plant.pressure[0], rtol=1e-12)
+    np.testing.assert_allclose(measured, plant.pressure, atol=1.5e3)  # 10-bit ADC quantum 674 Pa
+    np.testing.assert_allclose(plant.pose().bending, 0.0, atol=1e-12)
+
+
+def test_arm_plant_muscle2_bends_toward_210_degrees():
+    """Pressurising muscle 2 alone bends the arm toward 210 deg; the IMU reading agrees
+    within its noise (0.3 deg per component)."""
+    from softarm_ros.sim.extensor import ExtensorArmPlant
+
+    plant = ExtensorArmPlant.from_profile(load_profile('extensor_arm'), seed=4)
+    for _ in range(20):
+        plant.step([0.3, 0.0, 0.8, 0.0], 0.1)
+    pose = plant.pose()
+    np.testing.assert_allclose(np.degrees(pose.direction) % 360.0, 210.0, atol=1e-9)
+    bending, direction = plant.measure_bending()
+    np.testing.assert_allclose(bending, pose.bending, atol=0.02)
+    np.testing.assert_allclose(plant.backbone(5)[-1], pose.tip, atol=1e-12)
+    with pytest.raises(ValueError, match='4 duty values'):
+        plant.step([0.5] * 3, 0.1)

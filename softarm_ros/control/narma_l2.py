@@ -132,7 +132,12 @@ def _forward(w: Mapping[str, np.ndarray], xs: np.ndarray, bypass: bool):
 
 @dataclass
 class TrainingReport:
-    """Outcome of :func:`train_narma` (RMS errors of the one-step prediction, metres)."""
+    """Outcome of :func:`train_narma` (RMS errors of the one-step prediction, metres).
+
+    ``success`` is True when Levenberg-Marquardt converged or used up its evaluation budget
+    (the paper trains for a fixed number of epochs); False when MINPACK failed. ``reason``
+    is MINPACK's message.
+    """
 
     success: bool
     reason: str

@@ -14,6 +14,7 @@ Chain (paper 003, sections 3-4; docs/models.md):
 4. an HC-SR04-like ultrasonic sensor (3 mm resolution, 1 mm noise) reports the length.
 
 :class:`ExtensorPlant` is free of ROS; ``step(duty, dt)`` advances it and returns the reading.
+:class:`ExtensorArmPlant` is the four-muscle arm on four valves (pressures and pose).
 """
 
 from __future__ import annotations
@@ -24,9 +25,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from softarm_ros.models.extensor import ExtensorMuscle
+from softarm_ros.models.extensor import ArmPose, ExtensorArm, ExtensorMuscle
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
-from softarm_ros.sim.sensors import Sensor, SensorParams
+from softarm_ros.sim.sensors import Sensor, SensorParams, pressure_sensor_params
 
 
 def extensor_pneumatic_params(**overrides: float) -> PneumaticParams:
@@ -255,3 +256,94 @@ def plateau_errors(run: ClosedLoopRun, frequency: float, settled: float = 0.3
         if np.any(mask):
             errors.append(float(np.mean(run.length[mask] - run.reference[mask])))
     return np.array(errors)
+
+
+# --------------------------------------------------------------------------------------------
+# The four-muscle arm on four valves (for the simulated hardware of the extensor arm)
+# --------------------------------------------------------------------------------------------
+
+#: 0-100 psi gauge pressure sensor [Pa] for the extensor chambers (the 600 kPa supply).
+EXTENSOR_PRESSURE_FULL_SCALE = 689.5e3
+
+
+class ExtensorArmPlant:
+    """Four extensor muscles ``[central, m1, m2, m3]`` on four PWM valves, seeded.
+
+    Pressures come from one shared :class:`PneumaticPlant` with four chambers (extensor
+    valve defaults unless given); the arm's shape is the static model of sections 7-8 at
+    the current pressures (pressure dynamics dominate; eq. 12 has no dynamics of its own).
+    ``step(duties, dt)`` returns the measured pressures [Pa] (0-100 psi sensors on a 10-bit
+    ADC); ``measure_bending()`` an MPU-6050-like reading of (bending, direction) [rad].
+    """
+
+    def __init__(self, arm: ExtensorArm | None = None, pneumatics: PneumaticParams | None = None,
+                 load: float = 0.0, seed: int | None = 0, bending_noise: float = 0.005) -> None:
+        if not np.isfinite(load) or load < 0.0:
+            raise ValueError(f'load must be finite and >= 0 kg, got {load!r}')
+        if not np.isfinite(bending_noise) or bending_noise < 0.0:
+            raise ValueError('bending_noise must be finite and >= 0 rad')
+        self.arm = arm or ExtensorArm()
+        self.arm.bending_angle(0.0, load)  # load within the range of eq. 12, or ValueError
+        self.load = float(load)
+        self.pneumatics = PneumaticPlant(pneumatics or extensor_pneumatic_params(), 4, seed=seed)
+        self._seed = seed
+        self._bending_noise = float(bending_noise)
+        self.reset()
+
+    @classmethod
+    def from_profile(cls, profile: Mapping[str, Any], seed: int | None = 0,
+                     load: float = 0.0) -> 'ExtensorArmPlant':
+        """From sections ``extensor``, ``extensor_arm`` and optional ``pneumatics``."""
+        from softarm_ros.profile import section
+
+        arm = ExtensorArm.from_dict(section(profile, 'extensor_arm'),
+                                    muscle=ExtensorMuscle.from_dict(section(profile, 'extensor')))
+        pneu = dict(profile.get('pneumatics') or {})
+        known = {f.name for f in fields(PneumaticParams)}
+        unknown = sorted(set(pneu) - known)
+        if unknown:
+            raise ValueError(f'unknown pneumatic parameter(s) {unknown}; known: {sorted(known)}')
+        return cls(arm, extensor_pneumatic_params(**{k: float(v) for k, v in pneu.items()}),
+                   load=load, seed=seed)
+
+    def reset(self) -> None:
+        """Vent all four chambers, time to zero, sensors re-seeded."""
+        self.pneumatics.reset()
+        rng_seed = None if self._seed is None else self._seed + 1
+        self._pressure_sensor = Sensor(pressure_sensor_params(EXTENSOR_PRESSURE_FULL_SCALE),
+                                       seed=self._seed)
+        self._rng = np.random.default_rng(rng_seed)
+
+    @property
+    def time(self) -> float:
+        """Simulated time since reset [s]."""
+        return self.pneumatics.time
+
+    @property
+    def pressure(self) -> np.ndarray:
+        """True gauge pressures [Pa], shape (4,)."""
+        return self.pneumatics.pressure
+
+    def step(self, duties, dt: float) -> np.ndarray:
+        """Hold ``duties`` (4 values, 0..1) for ``dt`` s; return measured pressures [Pa] (4,)."""
+        if not np.isfinite(dt) or dt <= 0.0:
+            raise ValueError(f'dt must be finite and > 0, got {dt!r}')
+        self.pneumatics.set_duty(duties)
+        self.pneumatics.advance(dt)
+        return self._pressure_sensor.measure(self.pressure)
+
+    def pose(self) -> ArmPose:
+        """True tip pose at the current pressures (base frame, z along the axis)."""
+        return self.arm.pose(self.pressure, self.load)
+
+    def backbone(self, samples: int = 21) -> np.ndarray:
+        """True backbone points [m], (samples, 3), base first."""
+        return self.arm.backbone(self.pressure, self.load, samples)
+
+    def measure_bending(self) -> tuple[float, float]:
+        """Noisy (bending, direction) [rad]: the tip-angle vector of eq. 13 plus Gaussian
+        noise of ``bending_noise`` per component (0.3 deg, MPU-6050-like)."""
+        vector = self.arm.bending_vector(self.pressure, self.load)
+        vector = vector + self._rng.normal(0.0, self._bending_noise, 2)
+        bending = float(np.hypot(*vector))
+        return bending, float(np.arctan2(vector[1], vector[0])) if bending > 0.0 else 0.0
