@@ -88,10 +88,11 @@ def test_bad_step_raises():
 
 
 def test_plateau_errors_of_perfect_tracking_are_zero():
-    """plateau_errors on a controller whose plant output equals the reference is 0."""
+    """plateau_errors is 0 when the length equals the reference: a vented muscle rests at
+    L0 = 0.30 m, a constant 0.30 m reference; 4 s at 0.5 Hz = 4 plateaus."""
 
     class Oracle:
-        """Holds the steady duty found by bisection for each reference (no dynamics)."""
+        """Keeps the valve venting: the muscle stays at its rest length."""
 
         def reset(self):
             pass
