@@ -1,0 +1,809 @@
+"""Discretized planar pneumatic continuum arm of paper 000 (Skorina & Onal).
+
+Frames and units (DESIGN.md): base frame at the clamp, the undeformed arm along +x, bending in
+the x-y plane; a positive signed pressure inflates chamber A and bends toward +y; heading is the
+tangent angle from +x [rad]. Lengths [m], forces [N], pressures [Pa], moments [N m].
+
+Each segment is cut into ``subsegments`` constant-curvature arcs of equal length; stiff
+interface sections between segments are straight rigid links (the limit of the paper's
+"Young's modulus much higher than the bending segments"). The unknowns are the bending angles
+``theta`` of the flexible arcs, base first.
+
+Two solvers:
+
+* ``method='exact'``: static equilibrium of the discretized beam. For every arc ``k``,
+  ``E I theta_k / l_k = M_p,k + ((r_tip - c_k) x F)_z`` where ``M_p,k`` is the pressure moment
+  of eq. 3, ``c_k`` the midpoint of arc ``k`` on the deformed backbone and ``F`` the dead tip
+  load in the base frame. Solved by Newton's method with the analytic Jacobian (batched over
+  pressure vectors), with a backtracking line search.
+* ``method='paper'``: Algorithm 1 (normal-force moments by eqs. 1-2, tangential moment arm by
+  the reversed kinematics) inside the global-to-tip force conversion loop of Algorithm 2.
+
+See docs/models.md (paper 000) for the readings of unclear passages.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence, Union
+
+import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
+
+PSI = 6894.757293168  # Pa per psi
+
+# Paper 000, Sec. III-B: the chamber cross-section grows from 65 mm^2 at 0 psi to 125 mm^2 at
+# 9 psi; the paper's lookup table is only given by these end points, so it interpolates
+# linearly between them and holds the end values outside.
+PAPER_AREA_PRESSURES = (0.0, 9.0 * PSI)  # Pa
+PAPER_AREA_VALUES = (65e-6, 125e-6)  # m^2
+
+# Below this |angle| [rad] the arc functions use their Taylor series (no 0/0).
+_SMALL_ANGLE = 1e-3
+# Batches at least this large use the O(n) structured linear solve instead of dense LAPACK.
+_STRUCTURED_MIN_BATCH = 8
+
+
+# --------------------------------------------------------------------------- chamber area
+
+
+@dataclass(frozen=True)
+class ChamberAreaTable:
+    """Chamber cross-section as a function of gauge pressure: linear lookup, clamped.
+
+    pressures: increasing gauge pressures [Pa]; areas: cross-sections there [m^2].
+    Calling it with a pressure [Pa] (scalar or array) returns the area [m^2] at ``|p|``.
+    """
+
+    pressures: tuple = PAPER_AREA_PRESSURES
+    areas: tuple = PAPER_AREA_VALUES
+
+    def __post_init__(self):
+        p = np.asarray(self.pressures, dtype=float)
+        a = np.asarray(self.areas, dtype=float)
+        if p.ndim != 1 or p.shape != a.shape or p.size < 1:
+            raise ValueError('chamber area table: pressures and areas must be 1-D, same length')
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(a))):
+            raise ValueError('chamber area table: values must be finite')
+        if np.any(np.diff(p) <= 0):
+            raise ValueError('chamber area table: pressures must be strictly increasing')
+        if np.any(a <= 0):
+            raise ValueError('chamber area table: areas must be positive')
+        object.__setattr__(self, 'pressures', tuple(float(v) for v in p))
+        object.__setattr__(self, 'areas', tuple(float(v) for v in a))
+
+    def __call__(self, pressure):
+        return np.interp(np.abs(pressure), self.pressures, self.areas)
+
+    def derivative(self, pressure):
+        """d area / d |pressure| [m^2/Pa] (zero where clamped)."""
+        p = np.abs(np.asarray(pressure, dtype=float))
+        if len(self.pressures) < 2:
+            return np.zeros_like(p)
+        slopes = np.diff(self.areas) / np.diff(self.pressures)
+        idx = np.clip(np.searchsorted(self.pressures, p, side='right') - 1, 0, len(slopes) - 1)
+        inside = (p >= self.pressures[0]) & (p < self.pressures[-1])
+        return np.where(inside, slopes[idx], 0.0)
+
+
+PAPER_CHAMBER_AREA = ChamberAreaTable()
+
+AreaLike = Union[float, Callable[[Any], Any], ChamberAreaTable]
+
+
+# --------------------------------------------------------------------------- segment
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One bending actuator of two antagonistic chambers around an inextensible layer.
+
+    length [m]; youngs_modulus E [Pa]; second_moment I [m^4]; moment_arm w [m] from the
+    chamber centroid to the neutral axis; chamber_area [m^2] as a constant or a callable of
+    pressure [Pa] (array in, array out), default the paper's 65 -> 125 mm^2 lookup;
+    subsegments: number of constant-curvature arcs.
+    """
+
+    length: float
+    youngs_modulus: float
+    second_moment: float
+    moment_arm: float
+    chamber_area: AreaLike = PAPER_CHAMBER_AREA
+    subsegments: int = 40
+
+    def __post_init__(self):
+        for name in ('length', 'youngs_modulus', 'second_moment', 'moment_arm'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+                raise ValueError(f'Segment.{name} must be a number, got {value!r}')
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f'Segment.{name} must be finite and > 0, got {value!r}')
+            object.__setattr__(self, name, float(value))
+        if isinstance(self.subsegments, bool) or int(self.subsegments) != self.subsegments \
+                or self.subsegments < 1:
+            raise ValueError(f'Segment.subsegments must be an integer >= 1, '
+                             f'got {self.subsegments!r}')
+        object.__setattr__(self, 'subsegments', int(self.subsegments))
+        area = self.chamber_area
+        if not callable(area):
+            if not isinstance(area, (int, float, np.floating)) or not math.isfinite(area) \
+                    or area <= 0:
+                raise ValueError(f'Segment.chamber_area must be > 0 or callable, got {area!r}')
+            object.__setattr__(self, 'chamber_area', float(area))
+
+    @property
+    def bending_stiffness(self) -> float:
+        """E I [N m^2]."""
+        return self.youngs_modulus * self.second_moment
+
+    def area(self, pressure):
+        """Chamber cross-section [m^2] at gauge pressure ``pressure`` [Pa] (array ok)."""
+        p = np.asarray(pressure, dtype=float)
+        if callable(self.chamber_area):
+            return np.asarray(self.chamber_area(np.abs(p)), dtype=float) * np.ones_like(p)
+        return np.full_like(p, self.chamber_area)
+
+    def pressure_moment(self, pressure):
+        """Eq. 3 pressure moment [N m] of a signed pressure [Pa] (array ok).
+
+        ``M = P_a A(P_a) w - P_b A(P_b) w``; a signed pressure ``p`` means ``P_a = p`` for
+        p > 0 and ``P_b = -p`` for p < 0 (the other chamber at 0 gauge), so ``M = p A(|p|) w``.
+        """
+        p = np.asarray(pressure, dtype=float)
+        return p * self.area(p) * self.moment_arm
+
+    def pressure_moment_derivative(self, pressure):
+        """d M / d p [N m / Pa] of :meth:`pressure_moment` (array ok)."""
+        p = np.asarray(pressure, dtype=float)
+        area = self.chamber_area
+        if isinstance(area, ChamberAreaTable):
+            slope = area.derivative(p)
+        elif callable(area):
+            step = 1e-3 * np.maximum(np.abs(p), 100.0)  # central difference, Pa
+            slope = (self.area(np.abs(p) + step) - self.area(np.maximum(np.abs(p) - step, 0)))
+            slope = slope / (np.abs(p) + step - np.maximum(np.abs(p) - step, 0))
+        else:
+            slope = np.zeros_like(p)
+        return self.moment_arm * (self.area(p) + np.abs(p) * slope)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> 'Segment':
+        """Build from a mapping with the constructor's keys.
+
+        ``chamber_area`` may be a number [m^2] or ``{pressures: [Pa...], areas: [m^2...]}``.
+        """
+        if not isinstance(d, Mapping):
+            raise ValueError(f'segment must be a mapping, got {type(d).__name__}')
+        known = {'length', 'youngs_modulus', 'second_moment', 'moment_arm', 'chamber_area',
+                 'subsegments'}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f'segment: unknown keys {unknown}; known: {sorted(known)}')
+        missing = sorted({'length', 'youngs_modulus', 'second_moment', 'moment_arm'} - set(d))
+        if missing:
+            raise ValueError(f'segment: missing keys {missing}')
+        kwargs = dict(d)
+        area = kwargs.get('chamber_area')
+        if isinstance(area, Mapping):
+            kwargs['chamber_area'] = ChamberAreaTable(tuple(area['pressures']),
+                                                      tuple(area['areas']))
+        return cls(**kwargs)
+
+
+# --------------------------------------------------------------------------- shapes
+
+
+@dataclass(frozen=True)
+class ArmShape:
+    """Solved shape of a planar arm.
+
+    points: (N+1, 2) backbone points [m] in the base frame, base first (ends of every arc and
+    interface link); tip: (x [m], y [m], heading [rad]); angles: (N,) bending angle of every
+    element [rad] (0 for rigid interfaces); success: the solver converged; iterations: Newton
+    (exact) or Algorithm 2 (paper) iterations; residual: final equilibrium residual [rad]
+    (exact) or tip-angle error of Algorithm 2 [rad] (paper).
+    """
+
+    points: np.ndarray
+    tip: tuple
+    angles: np.ndarray
+    success: bool
+    iterations: int
+    residual: float
+    method: str
+
+
+@dataclass(frozen=True)
+class ArmShapes:
+    """A batch of solved shapes: the fields of :class:`ArmShape` with a leading axis B.
+
+    points (B, N+1, 2) [m]; tip (B, 3) [m, m, rad]; angles (B, N) [rad]; success (B,);
+    iterations (B,); residual (B,). Indexing gives one :class:`ArmShape`.
+    """
+
+    points: np.ndarray
+    tip: np.ndarray
+    angles: np.ndarray
+    success: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+    method: str
+
+    def __len__(self) -> int:
+        return self.tip.shape[0]
+
+    def __getitem__(self, i: int) -> ArmShape:
+        return ArmShape(points=self.points[i], tip=tuple(float(v) for v in self.tip[i]),
+                        angles=self.angles[i], success=bool(self.success[i]),
+                        iterations=int(self.iterations[i]), residual=float(self.residual[i]),
+                        method=self.method)
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
+
+@dataclass(frozen=True)
+class TipJacobian:
+    """Tip pose and its sensitivity to the pressures (implicit function theorem, exact model).
+
+    tip: (3,) [m, m, rad]; jacobian: (3, S) d tip / d pressure [m/Pa, m/Pa, rad/Pa];
+    shape: the solved :class:`ArmShape`.
+    """
+
+    tip: np.ndarray
+    jacobian: np.ndarray
+    shape: ArmShape
+
+
+# --------------------------------------------------------------------------- arc functions
+
+
+def _arc_s(a):
+    """sin(a)/a, safe at 0."""
+    small = np.abs(a) < _SMALL_ANGLE
+    a2 = a * a
+    safe = np.where(small, 1.0, a)
+    return np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
+
+
+def _arc_c(a):
+    """(1 - cos a)/a, safe at 0."""
+    small = np.abs(a) < _SMALL_ANGLE
+    a2 = a * a
+    safe = np.where(small, 1.0, a)
+    return np.where(small, a / 2.0 - a * a2 / 24.0 + a * a2 * a2 / 720.0,
+                    (1.0 - np.cos(safe)) / safe)
+
+
+def _arc_ds(a):
+    """d/da sin(a)/a, safe at 0."""
+    small = np.abs(a) < _SMALL_ANGLE
+    a2 = a * a
+    safe = np.where(small, 1.0, a)
+    return np.where(small, -a / 3.0 + a * a2 / 30.0,
+                    (safe * np.cos(safe) - np.sin(safe)) / (safe * safe))
+
+
+def _arc_dc(a):
+    """d/da (1 - cos a)/a, safe at 0."""
+    small = np.abs(a) < _SMALL_ANGLE
+    a2 = a * a
+    safe = np.where(small, 1.0, a)
+    return np.where(small, 0.5 - a2 / 8.0 + a2 * a2 / 144.0,
+                    (safe * np.sin(safe) - (1.0 - np.cos(safe))) / (safe * safe))
+
+
+def _sinc(a):
+    """sin(a)/a, exact 1 at a = 0 (sin(x)/x is accurate for every tiny nonzero x)."""
+    safe = np.where(a == 0.0, 1e-300, a)
+    return np.sin(safe) / safe
+
+
+def _rotate(angle, x, y):
+    """Rotate the vectors (x, y) by ``angle`` [rad]; returns (x', y')."""
+    c, s = np.cos(angle), np.sin(angle)
+    return c * x - s * y, s * x + c * y
+
+
+def _cross(ax, ay, bx, by):
+    return ax * by - ay * bx
+
+
+# --------------------------------------------------------------------------- arm
+
+
+def _as_forces(tip_force, batch: int | None = None) -> np.ndarray:
+    f = np.asarray(tip_force, dtype=float)
+    if f.shape == (2,):
+        f = f[None, :]
+    if f.ndim != 2 or f.shape[1] != 2:
+        raise ValueError(f'tip_force must be (Fx, Fy) [N] or a (B, 2) array, got shape {f.shape}')
+    if not np.all(np.isfinite(f)):
+        raise ValueError(f'tip_force must be finite, got {tip_force!r}')
+    if batch is not None and f.shape[0] not in (1, batch):
+        raise ValueError(f'tip_force has {f.shape[0]} rows for a batch of {batch}')
+    return f
+
+
+@dataclass(frozen=True)
+class PlanarArm:
+    """Segments in series, base first, with rigid interface links between them.
+
+    segments: sequence of :class:`Segment`; interface_lengths: one length [m] per joint
+    between consecutive segments (default: none, i.e. 0); paper_tolerance [rad] and
+    paper_relaxation: Algorithm 2's tip-angle tolerance (0.01 in the paper) and gain ``Alpha``;
+    tolerance [rad]: Newton's convergence bound on the equilibrium residual (angle units);
+    max_iterations: for Newton and for Algorithm 2.
+    """
+
+    segments: tuple
+    interface_lengths: tuple = ()
+    paper_tolerance: float = 0.01
+    paper_relaxation: float = 0.5
+    tolerance: float = 1e-10
+    max_iterations: int = 60
+    _layout: dict = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        segments = tuple(self.segments)
+        if not segments or not all(isinstance(s, Segment) for s in segments):
+            raise ValueError('PlanarArm needs a non-empty sequence of Segment')
+        interfaces = tuple(float(v) for v in self.interface_lengths)
+        if interfaces and len(interfaces) != len(segments) - 1:
+            raise ValueError(f'interface_lengths needs {len(segments) - 1} values '
+                             f'(one per joint), got {len(interfaces)}')
+        if any(not math.isfinite(v) or v < 0 for v in interfaces):
+            raise ValueError('interface_lengths must be finite and >= 0')
+        if not interfaces:
+            interfaces = (0.0,) * (len(segments) - 1)
+        object.__setattr__(self, 'segments', segments)
+        object.__setattr__(self, 'interface_lengths', interfaces)
+        lengths, stiff, seg_of, flex = [], [], [], []
+        for i, seg in enumerate(segments):
+            n = seg.subsegments
+            lengths += [seg.length / n] * n
+            stiff += [seg.bending_stiffness / (seg.length / n)] * n
+            seg_of += [i] * n
+            flex += [True] * n
+            if i < len(segments) - 1 and interfaces[i] > 0:
+                lengths.append(interfaces[i])
+                stiff.append(np.inf)
+                seg_of.append(-1)
+                flex.append(False)
+        flex = np.array(flex)
+        layout = {
+            'length': np.array(lengths),  # (E,) element lengths [m]
+            'stiffness': np.array(stiff),  # (E,) K = E I / l [N m / rad]
+            'segment': np.array(seg_of),  # (E,) segment index, -1 for interfaces
+            'flex': flex,  # (E,) True for bending arcs
+            'flex_index': np.flatnonzero(flex),  # (n,)
+            'all_flex': bool(flex.all()),
+        }
+        layout['flex_length'] = layout['length'][layout['flex_index']]
+        layout['flex_stiffness'] = layout['stiffness'][layout['flex_index']]
+        object.__setattr__(self, '_layout', layout)
+
+    # ------------------------------------------------------------------ construction
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> 'PlanarArm':
+        """Build from a profile's ``arm`` section.
+
+        Keys: ``segments`` (list of :meth:`Segment.from_dict` mappings), optional
+        ``interface_lengths`` (list [m]) or ``interface_length`` (one value [m] for every
+        joint), optional ``paper_tolerance``, ``paper_relaxation``, ``tolerance``,
+        ``max_iterations``. Operating keys ``dead_load`` and ``max_pressure`` belong to the
+        same section (see :func:`arm_operating_point`) and are ignored here.
+        """
+        if not isinstance(d, Mapping):
+            raise ValueError(f'arm section must be a mapping, got {type(d).__name__}')
+        known = {'segments', 'interface_lengths', 'interface_length', 'paper_tolerance',
+                 'paper_relaxation', 'tolerance', 'max_iterations'} | OPERATING_KEYS
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f'arm: unknown keys {unknown}; known: {sorted(known)}')
+        if 'segments' not in d or not isinstance(d['segments'], Sequence) \
+                or isinstance(d['segments'], str):
+            raise ValueError('arm: "segments" must be a list of segment mappings')
+        segments = tuple(Segment.from_dict(s) for s in d['segments'])
+        if 'interface_lengths' in d:
+            interfaces = tuple(d['interface_lengths'])
+        elif 'interface_length' in d:
+            interfaces = (float(d['interface_length']),) * (len(segments) - 1)
+        else:
+            interfaces = ()
+        options = {k: d[k] for k in ('paper_tolerance', 'paper_relaxation', 'tolerance',
+                                     'max_iterations') if k in d}
+        return cls(segments=segments, interface_lengths=interfaces, **options)
+
+    @classmethod
+    def from_yaml(cls, path: str | os.PathLike) -> 'PlanarArm':
+        """Build from the ``arm`` section of a profile (path or name in ``config/``)."""
+        from softarm_ros.profile import load_profile, section
+
+        return cls.from_dict(section(load_profile(path), 'arm'))
+
+    # ------------------------------------------------------------------ properties
+
+    @property
+    def length(self) -> float:
+        """Total arm length [m], interfaces included."""
+        return float(self._layout['length'].sum())
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.segments)
+
+    @property
+    def n_elements(self) -> int:
+        """Number of elements (arcs and interface links): ArmShape.points has this + 1 rows."""
+        return int(self._layout['length'].size)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _pressures(self, pressures, batch: bool) -> np.ndarray:
+        p = np.asarray(pressures, dtype=float)
+        s = self.n_segments
+        if not batch:
+            if p.ndim == 0 and s == 1:
+                p = p.reshape(1)
+            if p.shape != (s,):
+                raise ValueError(f'pressures must have one value per segment ({s}), '
+                                 f'got shape {p.shape}')
+            p = p[None, :]
+        elif p.ndim != 2 or p.shape[1] != s:
+            raise ValueError(f'pressures must be a (B, {s}) array, got shape {p.shape}')
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f'pressures must be finite, got {pressures!r}')
+        return p
+
+    def pressure_moments(self, pressures: np.ndarray) -> np.ndarray:
+        """Eq. 3 per element: (B, S) pressures [Pa] -> (B, E) moments [N m] (0 on links)."""
+        lay = self._layout
+        out = np.zeros((pressures.shape[0], lay['length'].size))
+        for i, seg in enumerate(self.segments):
+            out[:, lay['segment'] == i] = seg.pressure_moment(pressures[:, i])[:, None]
+        return out
+
+    def _pressure_moment_derivatives(self, pressures: np.ndarray) -> np.ndarray:
+        """(B, S) -> (B, S) d M_p / d p of each segment [N m / Pa]."""
+        return np.stack([seg.pressure_moment_derivative(pressures[:, i])
+                         for i, seg in enumerate(self.segments)], axis=1)
+
+    # ------------------------------------------------------------------ public solves
+
+    def solve(self, pressures, tip_force=(0.0, 0.0), method: str = 'exact',
+              initial_angles=None) -> ArmShape:
+        """Solve the shape for one signed pressure per segment [Pa] and a dead tip load.
+
+        tip_force: (Fx, Fy) [N] in the base frame; method: 'exact' or 'paper';
+        initial_angles: optional (N,) element angles [rad] to start Newton from (e.g. the
+        previous solution when pressures change slowly); ignored by 'paper'.
+        """
+        p = self._pressures(pressures, batch=False)
+        f = _as_forces(tip_force, 1)
+        theta0 = None
+        if initial_angles is not None:
+            theta0 = self._initial_angles(initial_angles, 1)
+        return self._solve(p, f, method, theta0)[0]
+
+    def solve_many(self, pressures, tip_force=(0.0, 0.0), method: str = 'exact',
+                   initial_angles=None) -> ArmShapes:
+        """Solve a batch: pressures (B, S) [Pa]; tip_force (2,) or (B, 2) [N]. Vectorised."""
+        p = self._pressures(pressures, batch=True)
+        f = _as_forces(tip_force, p.shape[0])
+        theta0 = None
+        if initial_angles is not None:
+            theta0 = self._initial_angles(initial_angles, p.shape[0])
+        return self._solve(p, f, method, theta0)
+
+    def tip_jacobian(self, pressures, tip_force=(0.0, 0.0), initial_angles=None) -> TipJacobian:
+        """Tip pose and d tip / d pressures (3, S) of the exact model.
+
+        Implicit function theorem on the equilibrium ``R(theta, p) = 0``:
+        ``d theta / d p = -(dR/dtheta)^-1 dR/dp`` and ``d tip / d p = d tip/d theta
+        d theta / d p``; exact to round-off at the converged solution.
+        """
+        p = self._pressures(pressures, batch=False)
+        f = _as_forces(tip_force, 1)
+        theta0 = None if initial_angles is None else self._initial_angles(initial_angles, 1)
+        shapes, jac = self._solve_exact(p, f, theta0, with_jacobian=True)
+        shape = shapes[0]
+        return TipJacobian(tip=np.array(shape.tip), jacobian=jac[0], shape=shape)
+
+    # ------------------------------------------------------------------ internals
+
+    def _initial_angles(self, angles, batch: int) -> np.ndarray:
+        a = np.asarray(angles, dtype=float)
+        e = self.n_elements
+        if a.shape == (e,):
+            a = np.broadcast_to(a, (batch, e))
+        if a.shape != (batch, e) or not np.all(np.isfinite(a)):
+            raise ValueError(f'initial_angles must be finite with shape ({e},) or ({batch}, {e})')
+        return a[:, self._layout['flex_index']].copy()
+
+    def _solve(self, p, f, method, theta0):
+        if method == 'exact':
+            return self._solve_exact(p, f, theta0)[0]
+        if method == 'paper':
+            return self._solve_paper(p, f)
+        raise ValueError(f'method must be "exact" or "paper", got {method!r}')
+
+    def _full_angles(self, theta: np.ndarray) -> np.ndarray:
+        lay = self._layout
+        full = np.zeros((theta.shape[0], lay['length'].size))
+        full[:, lay['flex_index']] = theta
+        return full
+
+    def _points(self, full: np.ndarray) -> np.ndarray:
+        """Forward kinematics of element angles (B, E) [rad] -> points (B, E+1, 2) [m]."""
+        lay = self._layout
+        length = lay['length']
+        phi = np.cumsum(full, axis=1) - full  # base orientation of every element
+        cx, cy = _rotate(phi, length * _arc_s(full), length * _arc_c(full))
+        points = np.zeros((full.shape[0], length.size + 1, 2))
+        points[:, 1:, 0] = np.cumsum(cx, axis=1)
+        points[:, 1:, 1] = np.cumsum(cy, axis=1)
+        return points
+
+    def _equilibrium(self, theta, m_p, f):
+        """Residual of the exact equilibrium, with the geometry the Jacobian needs.
+
+        theta (B, n) flexible-arc angles [rad]; m_p (B, n) pressure moments [N m]; f (B, 1)
+        complex tip force Fx + i Fy [N]. Planar vectors are complex numbers x + i y. Returns a
+        dict with 'rho' (B, n) = theta - M / K, the residual in angle units [rad], and the
+        backbone: 'full' (B, E) element angles, 'ends' (B, E) element end points.
+        """
+        lay = self._layout
+        idx, length = lay['flex_index'], lay['length']
+        full = theta if lay['all_flex'] else self._full_angles(theta)
+        phi = np.cumsum(full, axis=1) - full  # tangent angle at each element's base
+        # arc of length l and angle a: chord = l e^{i phi} (e^{ia} - 1)/(ia)
+        #                                    = l e^{i(phi + a/2)} sin(a/2)/(a/2)
+        chord = length * np.exp(1j * (phi + 0.5 * full)) * _sinc(0.5 * full)
+        half = 0.5 * length * np.exp(1j * (phi + 0.25 * full)) * _sinc(0.25 * full)
+        ends = np.cumsum(chord, axis=1)
+        tip = ends[:, -1:]
+        mid = ends - chord + half  # arc midpoints c_k
+        lever = tip - mid if lay['all_flex'] else (tip - mid)[:, idx]  # d_k = r_tip - c_k
+        # moment of the dead load about c_k: (d_k x F)_z, with the eq. 3 pressure moment
+        moment = m_p + (np.conj(lever) * f).imag
+        return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': full,
+                'phi': phi, 'chord': chord, 'ends': ends, 'mid': mid, 'lever': lever}
+
+    def _jacobian_parts(self, eq, f):
+        """Semiseparable Jacobian dR/dtheta (R = K rho [N m]) at the state ``eq``.
+
+        Adds 'lower' a_k (row k, columns j < k), 'upper' b_j (column j, rows k < j), 'diag'
+        (B, n) and 'g' (B, n) complex d r_tip / d theta_j. For j < k the distal part rotates
+        rigidly, d(d_k)/d theta_j = i d_k, so dR_k/dtheta_j = d_k . F; for j > k only the tip
+        moves, dR_k/dtheta_j = -(g_j x F).
+        """
+        lay = self._layout
+        idx = lay['flex_index']
+        theta, lf = eq['theta'], lay['flex_length']
+        sel = (lambda a: a) if lay['all_flex'] else (lambda a: a[:, idx])
+        phi, chord, ends, mid = sel(eq['phi']), sel(eq['chord']), sel(eq['ends']), sel(eq['mid'])
+        tip = eq['ends'][:, -1:]
+        small = np.abs(theta) < 1e-4
+        safe = np.where(small, 1.0, theta)
+        turn_end = np.exp(1j * (phi + theta))
+        h2 = ends - mid  # second half-chord of each arc
+        # d chord / d a = l e^{i phi} q'(a), q'(a) = (e^{ia} - q(a)) / a, series near 0
+        series = lf * np.exp(1j * phi) * (0.5j - theta / 3 - 0.125j * theta ** 2)
+        dchord = np.where(small, series, (lf * turn_end - chord) / safe)
+        series_h = 0.25 * lf * np.exp(1j * (phi + 0.5 * theta)) * (
+            0.5j - theta / 6 - 0.03125j * theta ** 2)
+        dhalf = np.where(small, series_h, (0.5 * lf * turn_end - h2) / safe)
+        distal = 1j * (tip - ends)  # rotation of everything beyond the arc
+        g = dchord + distal
+        dlever = 0.5j * h2 + dhalf + distal
+        eq['lower'] = (np.conj(eq['lever']) * f).real
+        eq['upper'] = -(np.conj(g) * f).imag
+        eq['diag'] = lay['flex_stiffness'] - (np.conj(dlever) * f).imag
+        eq['g'] = g
+        return eq
+
+    @staticmethod
+    def _dense_jacobian(eq):
+        lower, upper, diag = eq['lower'], eq['upper'], eq['diag']
+        n = diag.shape[1]
+        row = np.arange(n)[:, None]
+        col = np.arange(n)[None, :]
+        jac = np.where(col < row, lower[:, :, None], upper[:, None, :])
+        jac[:, np.arange(n), np.arange(n)] = diag
+        return jac
+
+    @classmethod
+    def _newton_step(cls, eq, rhs):
+        """Solve J delta = rhs for the semiseparable Jacobian of :meth:`_equilibrium`.
+
+        J[k, j] = lower[k] (j < k), upper[j] (j > k), diag[k] (j = k). Small batches use
+        dense LAPACK; large batches an O(n) sweep vectorised over the batch: with
+        P_k = sum_{j<k} delta_j and Q_k = sum_{j>k} upper_j delta_j, row k reads
+        (diag_k - upper_k) delta_k = rhs_k - lower_k P_k - Q_{k-1}, Q_k = Q_{k-1} - upper_k
+        delta_k, with the unknown Q_0 fixed by Q_n = 0 (everything is affine in Q_0).
+        """
+        batch, n = rhs.shape
+        if batch < _STRUCTURED_MIN_BATCH:
+            jac = cls._dense_jacobian(eq)
+            out = np.empty_like(rhs)
+            for b in range(batch):
+                _, _, out[b], info = _dgesv(jac[b], rhs[b])
+                if info != 0:  # singular: no step (the line search keeps theta)
+                    out[b] = 0.0
+            return out
+        lower, upper, diag = eq['lower'], eq['upper'], eq['diag']
+        pivot = diag - upper
+        d0 = np.empty((batch, n))
+        d1 = np.empty((batch, n))
+        p0 = np.zeros(batch)
+        p1 = np.zeros(batch)
+        q0 = np.zeros(batch)
+        q1 = np.ones(batch)
+        for k in range(n):
+            a, b, c = lower[:, k], upper[:, k], pivot[:, k]
+            dk0 = (rhs[:, k] - a * p0 - q0) / c
+            dk1 = (-a * p1 - q1) / c
+            d0[:, k], d1[:, k] = dk0, dk1
+            q0, q1 = q0 - b * dk0, q1 - b * dk1
+            p0, p1 = p0 + dk0, p1 + dk1
+        q = -q0 / q1
+        return d0 + q[:, None] * d1
+
+    def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
+        """Batched Newton on the exact equilibrium; returns (ArmShapes, jac (B, 3, S) or None).
+
+        Starts from the pure-moment arcs (eq. 4 with no load) unless ``theta0`` is given;
+        a backtracking line search halves the step where the residual does not decrease.
+        """
+        lay = self._layout
+        idx = lay['flex_index']
+        batch = p.shape[0]
+        fc = np.broadcast_to(f, (batch, 2))
+        fc = (fc[:, 0] + 1j * fc[:, 1])[:, None]
+        stiffness = lay['flex_stiffness']
+        m_p = self.pressure_moments(p)[:, idx]
+        theta = m_p / stiffness if theta0 is None else theta0
+        eq = self._equilibrium(theta, m_p, fc)
+        norm = np.max(np.abs(eq['rho']), axis=1)
+        iterations = np.zeros(batch, dtype=int)
+        for _ in range(self.max_iterations):
+            active = norm > self.tolerance
+            if not np.any(active):
+                break
+            iterations += active
+            self._jacobian_parts(eq, fc)
+            delta = self._newton_step(eq, eq['rho'] * stiffness)
+            delta[~active] = 0.0
+            step = np.ones(batch)
+            trial = self._equilibrium(theta - delta, m_p, fc)
+            trial_norm = np.max(np.abs(trial['rho']), axis=1)
+            for _ in range(30):  # backtracking where the residual did not decrease
+                worse = active & ~(trial_norm < norm) & (step > 1e-6)
+                if not np.any(worse):
+                    break
+                step = np.where(worse, 0.5 * step, step)
+                trial = self._equilibrium(theta - step[:, None] * delta, m_p, fc)
+                trial_norm = np.max(np.abs(trial['rho']), axis=1)
+            theta, eq, norm = trial['theta'], trial, trial_norm
+        success = np.isfinite(norm) & (norm <= self.tolerance)
+        full, ends = eq['full'], eq['ends']
+        points = np.zeros((batch, full.shape[1] + 1, 2))
+        points[:, 1:, 0], points[:, 1:, 1] = ends.real, ends.imag
+        tip = np.column_stack([ends[:, -1].real, ends[:, -1].imag, full.sum(axis=1)])
+        shapes = ArmShapes(points=points, tip=tip, angles=full, success=success,
+                           iterations=iterations, residual=norm, method='exact')
+        if not with_jacobian:
+            return shapes, None
+        # implicit function theorem: dR/dp_s = -dM_p/dp_s on the arcs of segment s
+        self._jacobian_parts(eq, fc)
+        dmdp = self._pressure_moment_derivatives(p)  # (B, S)
+        seg = lay['segment'][idx]
+        rhs = np.zeros((batch, idx.size, self.n_segments))
+        for s in range(self.n_segments):
+            rhs[:, seg == s, s] = dmdp[:, s:s + 1]
+        dtheta = np.linalg.solve(self._dense_jacobian(eq), rhs)  # (B, n, S)
+        jac = np.empty((batch, 3, self.n_segments))
+        dtip = np.einsum('bn,bns->bs', eq['g'], dtheta)
+        jac[:, 0, :], jac[:, 1, :] = dtip.real, dtip.imag
+        jac[:, 2, :] = dtheta.sum(axis=1)
+        return shapes, jac
+
+    # ------------------------------------------------------------------ paper algorithms
+
+    def _algorithm1(self, m_p_full, force_n, force_t):
+        """Algorithm 1: element angles (B, E) from the pressure moments and tip-frame forces.
+
+        Walks from the tip. force_n: load normal to the tip tangent (+ toward the tip's left,
+        i.e. toward +y for a straight arm) [N]; force_t: along the tip tangent (+ outward) [N].
+        Positions are kept in the tip frame (u along the tip tangent, v along its left normal)
+        of the current arc base relative to the tip: the paper's (xo, yo) with xo = -v, yo = -u.
+        """
+        lay = self._layout
+        length, stiffness, flex = lay['length'], lay['stiffness'], lay['flex']
+        batch, n_el = m_p_full.shape
+        theta = np.zeros((batch, n_el))
+        m_n = np.zeros(batch)
+        u = np.zeros(batch)
+        v = np.zeros(batch)
+        t_sum = np.zeros(batch)
+        for k in range(n_el - 1, -1, -1):
+            l_k = length[k]
+            # eq. 1 (the only external normal force is at the tip: N_i = F_n) and eq. 2
+            m_n = m_n + force_n * l_k
+            if not flex[k]:
+                du, dv = _rotate(-t_sum, -l_k, 0.0)
+                u, v = u + du, v + dv
+                continue
+            m_total = m_p_full[:, k] + m_n  # eq. 3
+            th = m_total / stiffness[k]  # eq. 4: theta = M L / (E I)
+            # reversed kinematics: this arc's base relative to its end, rotated into the tip
+            # frame by the bending between here and the tip (tentative position xo_t)
+            du, dv = _rotate(-t_sum, -l_k * _arc_s(th), l_k * _arc_c(th))
+            v_t = v + dv
+            # tangential moment with the tentative arm: paper's "-Ft*xo" read as "-Ft*xo_t"
+            m_total = m_total + force_t * v_t
+            th = m_total / stiffness[k]
+            du, dv = _rotate(-t_sum, -l_k * _arc_s(th), l_k * _arc_c(th))
+            u, v = u + du, v + dv
+            t_sum = t_sum + th
+            theta[:, k] = th
+        return theta
+
+    def _solve_paper(self, p, f):
+        """Algorithm 2 around Algorithm 1, batched; returns :class:`ArmShapes`."""
+        batch = p.shape[0]
+        f = np.broadcast_to(f, (batch, 2))
+        m_p_full = self.pressure_moments(p)
+        fx, fy = f[:, 0], f[:, 1]
+        loaded = np.hypot(fx, fy) > 0
+
+        def local_kinematics(angle):
+            # Rotate(GlobalForces, ForceAngle): components along the tip tangent and normal
+            force_t = fx * np.cos(angle) + fy * np.sin(angle)
+            force_n = -fx * np.sin(angle) + fy * np.cos(angle)
+            theta = self._algorithm1(m_p_full, force_n, force_t)
+            return theta, theta.sum(axis=1)
+
+        force_angle = np.zeros(batch)
+        theta, tip_angle = local_kinematics(force_angle)
+        error = np.where(loaded, tip_angle - force_angle, 0.0)
+        iterations = np.zeros(batch, dtype=int)
+        for _ in range(self.max_iterations):
+            active = np.abs(error) > self.paper_tolerance
+            if not np.any(active):
+                break
+            iterations += active
+            force_angle = np.where(active, force_angle + self.paper_relaxation * error,
+                                   force_angle)
+            new_theta, new_tip = local_kinematics(force_angle)
+            theta = np.where(active[:, None], new_theta, theta)
+            tip_angle = np.where(active, new_tip, tip_angle)
+            error = np.where(loaded, tip_angle - force_angle, 0.0)
+        points = self._points(theta)
+        tip = np.column_stack([points[:, -1, 0], points[:, -1, 1], theta.sum(axis=1)])
+        success = np.abs(error) <= self.paper_tolerance
+        return ArmShapes(points=points, tip=tip, angles=theta, success=success,
+                         iterations=iterations, residual=np.abs(error), method='paper')
+
+
+# --------------------------------------------------------------------------- profile helpers
+
+OPERATING_KEYS = frozenset({'dead_load', 'max_pressure'})
+
+
+def arm_operating_point(d: Mapping[str, Any]) -> tuple[np.ndarray, float]:
+    """``(dead_load (2,) [N] in the base frame, max_pressure [Pa])`` of an ``arm`` section.
+
+    Defaults: no load, and 9 psi (the top of the paper's chamber-area table).
+    """
+    load = np.asarray(d.get('dead_load', (0.0, 0.0)), dtype=float)
+    if load.shape != (2,) or not np.all(np.isfinite(load)):
+        raise ValueError(f'arm.dead_load must be [Fx, Fy] in N, got {d.get("dead_load")!r}')
+    max_pressure = float(d.get('max_pressure', PAPER_AREA_PRESSURES[-1]))
+    if not math.isfinite(max_pressure) or max_pressure <= 0:
+        raise ValueError(f'arm.max_pressure must be > 0 Pa, got {max_pressure!r}')
+    return load, max_pressure
