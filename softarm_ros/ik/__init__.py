@@ -1,1 +1,5 @@
 """Inverse kinematics on top of the models."""
+
+from softarm_ros.ik.tip import DEFAULT_MAX_PRESSURE, IkResult, solve_tip_ik
+
+__all__ = ['DEFAULT_MAX_PRESSURE', 'IkResult', 'solve_tip_ik']
