@@ -40,8 +40,9 @@ PSI = 6894.757293168  # Pa per psi
 PAPER_AREA_PRESSURES = (0.0, 9.0 * PSI)  # Pa
 PAPER_AREA_VALUES = (65e-6, 125e-6)  # m^2
 
-# Below this |angle| [rad] the arc functions use their Taylor series (no 0/0).
-_SMALL_ANGLE = 1e-3
+# Below this |angle| [rad] arc derivatives use their Taylor series (difference quotients lose
+# about eps/angle relative accuracy above it: 2e-11 at the threshold).
+_SMALL_ANGLE = 1e-5
 # Batches at least this large use the O(n) structured linear solve instead of dense LAPACK.
 _STRUCTURED_MIN_BATCH = 8
 
@@ -261,38 +262,15 @@ class TipJacobian:
 
 
 def _arc_s(a):
-    """sin(a)/a, safe at 0."""
-    small = np.abs(a) < _SMALL_ANGLE
-    a2 = a * a
-    safe = np.where(small, 1.0, a)
-    return np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
+    """sin(a)/a, exact at 0."""
+    safe = np.where(a == 0.0, 1.0, a)
+    return np.where(a == 0.0, 1.0, np.sin(safe) / safe)
 
 
 def _arc_c(a):
-    """(1 - cos a)/a, safe at 0."""
-    small = np.abs(a) < _SMALL_ANGLE
-    a2 = a * a
-    safe = np.where(small, 1.0, a)
-    return np.where(small, a / 2.0 - a * a2 / 24.0 + a * a2 * a2 / 720.0,
-                    (1.0 - np.cos(safe)) / safe)
-
-
-def _arc_ds(a):
-    """d/da sin(a)/a, safe at 0."""
-    small = np.abs(a) < _SMALL_ANGLE
-    a2 = a * a
-    safe = np.where(small, 1.0, a)
-    return np.where(small, -a / 3.0 + a * a2 / 30.0,
-                    (safe * np.cos(safe) - np.sin(safe)) / (safe * safe))
-
-
-def _arc_dc(a):
-    """d/da (1 - cos a)/a, safe at 0."""
-    small = np.abs(a) < _SMALL_ANGLE
-    a2 = a * a
-    safe = np.where(small, 1.0, a)
-    return np.where(small, 0.5 - a2 / 8.0 + a2 * a2 / 144.0,
-                    (safe * np.sin(safe) - (1.0 - np.cos(safe))) / (safe * safe))
+    """(1 - cos a)/a = 2 sin^2(a/2)/a without cancellation, exact at 0."""
+    safe = np.where(a == 0.0, 1.0, a)
+    return np.where(a == 0.0, 0.0, 2.0 * np.sin(0.5 * safe) ** 2 / safe)
 
 
 def _sinc(a):
@@ -305,10 +283,6 @@ def _rotate(angle, x, y):
     """Rotate the vectors (x, y) by ``angle`` [rad]; returns (x', y')."""
     c, s = np.cos(angle), np.sin(angle)
     return c * x - s * y, s * x + c * y
-
-
-def _cross(ax, ay, bx, by):
-    return ax * by - ay * bx
 
 
 # --------------------------------------------------------------------------- arm
@@ -587,16 +561,21 @@ class PlanarArm:
         sel = (lambda a: a) if lay['all_flex'] else (lambda a: a[:, idx])
         phi, chord, ends, mid = sel(eq['phi']), sel(eq['chord']), sel(eq['ends']), sel(eq['mid'])
         tip = eq['ends'][:, -1:]
-        small = np.abs(theta) < 1e-4
-        safe = np.where(small, 1.0, theta)
+        small = np.abs(theta) < _SMALL_ANGLE
+        any_small = bool(small.any())
+        safe = np.where(small, 1.0, theta) if any_small else theta
         turn_end = np.exp(1j * (phi + theta))
         h2 = ends - mid  # second half-chord of each arc
-        # d chord / d a = l e^{i phi} q'(a), q'(a) = (e^{ia} - q(a)) / a, series near 0
-        series = lf * np.exp(1j * phi) * (0.5j - theta / 3 - 0.125j * theta ** 2)
-        dchord = np.where(small, series, (lf * turn_end - chord) / safe)
-        series_h = 0.25 * lf * np.exp(1j * (phi + 0.5 * theta)) * (
-            0.5j - theta / 6 - 0.03125j * theta ** 2)
-        dhalf = np.where(small, series_h, (0.5 * lf * turn_end - h2) / safe)
+        # d chord / d a = l e^{i phi} q'(a) with q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a
+        dchord = (lf * turn_end - chord) / safe
+        # d (second half-chord) / d a, the part from its own shape: (l/4) e^{i(phi + a/2)} q'(a/2)
+        dhalf = (0.5 * lf * turn_end - h2) / safe
+        if any_small:  # Taylor series of q' where the difference quotient would lose digits
+            t, lsm = theta[small], np.broadcast_to(lf, theta.shape)[small]
+            base = np.exp(1j * phi[small])
+            dchord[small] = lsm * base * (0.5j - t / 3 - 0.125j * t * t)
+            dhalf[small] = 0.25 * lsm * base * np.exp(0.5j * t) * (
+                0.5j - t / 6 - 0.03125j * t * t)
         distal = 1j * (tip - ends)  # rotation of everything beyond the arc
         g = dchord + distal
         dlever = 0.5j * h2 + dhalf + distal
@@ -653,20 +632,10 @@ class PlanarArm:
         q = -q0 / q1
         return d0 + q[:, None] * d1
 
-    def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
-        """Batched Newton on the exact equilibrium; returns (ArmShapes, jac (B, 3, S) or None).
-
-        Starts from the pure-moment arcs (eq. 4 with no load) unless ``theta0`` is given;
-        a backtracking line search halves the step where the residual does not decrease.
-        """
-        lay = self._layout
-        idx = lay['flex_index']
-        batch = p.shape[0]
-        fc = np.broadcast_to(f, (batch, 2))
-        fc = (fc[:, 0] + 1j * fc[:, 1])[:, None]
-        stiffness = lay['flex_stiffness']
-        m_p = self.pressure_moments(p)[:, idx]
-        theta = m_p / stiffness if theta0 is None else theta0
+    def _newton(self, theta, m_p, fc):
+        """Damped Newton from ``theta`` (B, n); returns (theta, state, norm (B,), iterations)."""
+        stiffness = self._layout['flex_stiffness']
+        batch = theta.shape[0]
         eq = self._equilibrium(theta, m_p, fc)
         norm = np.max(np.abs(eq['rho']), axis=1)
         iterations = np.zeros(batch, dtype=int)
@@ -688,7 +657,42 @@ class PlanarArm:
                 step = np.where(worse, 0.5 * step, step)
                 trial = self._equilibrium(theta - step[:, None] * delta, m_p, fc)
                 trial_norm = np.max(np.abs(trial['rho']), axis=1)
+            stalled = active & ~(trial_norm < norm)
             theta, eq, norm = trial['theta'], trial, trial_norm
+            if np.all(stalled | ~active):
+                break  # no row can improve: leave it to the continuation
+        return theta, eq, norm, iterations
+
+    def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
+        """Batched Newton on the exact equilibrium; returns (ArmShapes, jac (B, 3, S) or None).
+
+        Starts from the pure-moment arcs (eq. 4 with no load) unless ``theta0`` is given. Rows
+        where damped Newton stalls (heavy loads on strongly bent arms) are solved again by
+        continuation in the load from the unloaded shape: 8, then 32 equal load steps, each
+        started from the previous equilibrium - the load applied slowly.
+        """
+        lay = self._layout
+        idx = lay['flex_index']
+        batch = p.shape[0]
+        fc = np.broadcast_to(f, (batch, 2))
+        fc = (fc[:, 0] + 1j * fc[:, 1])[:, None]
+        stiffness = lay['flex_stiffness']
+        m_p = self.pressure_moments(p)[:, idx]
+        theta = m_p / stiffness if theta0 is None else theta0
+        theta, eq, norm, iterations = self._newton(theta, m_p, fc)
+        for steps in (8, 32):
+            failed = np.flatnonzero(~(norm <= self.tolerance))
+            if failed.size == 0:
+                break
+            sub_theta = m_p[failed] / stiffness
+            for fraction in np.arange(1, steps + 1) / steps:
+                sub_theta, sub_eq, sub_norm, sub_it = self._newton(
+                    sub_theta, m_p[failed], fraction * fc[failed])
+                iterations[failed] += sub_it
+            for key, value in sub_eq.items():
+                if key in eq:
+                    eq[key][failed] = value
+            theta[failed], norm[failed] = sub_theta, sub_norm
         success = np.isfinite(norm) & (norm <= self.tolerance)
         full, ends = eq['full'], eq['ends']
         points = np.zeros((batch, full.shape[1] + 1, 2))

@@ -1,0 +1,114 @@
+"""Tip IK of the planar arm (softarm_ros.ik.solve_tip_ik) and the Fig. 4 model demo.
+
+References: round trip through the forward model (targets are FK of random pressures);
+the bounds of the request; the paper 000 Fig. 4 result that IK ignoring the 0.294 N load
+misses far more than IK modelling it.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from softarm_ros.arm_demo import run_arm_demo
+from softarm_ros.ik import IkResult, solve_tip_ik
+from softarm_ros.models.discretized import PlanarArm, arm_operating_point
+from softarm_ros.profile import load_profile, section
+
+PROFILE = section(load_profile('two_segment_arm'), 'arm')
+ARM = PlanarArm.from_dict(PROFILE)
+LOAD, MAX_PRESSURE = arm_operating_point(PROFILE)
+
+
+@pytest.mark.parametrize('load', [(0.0, 0.0), tuple(LOAD)], ids=['no-load', '0.294N'])
+def test_round_trip_recovers_random_targets(load):
+    """Truth: FK of 50 random in-bounds pressures gives reachable targets; IK must put the
+    tip back on each within 0.1 mm, never leaving |p| <= max_pressure."""
+    rng = np.random.default_rng(2024)
+    pressures = rng.uniform(-MAX_PRESSURE, MAX_PRESSURE, size=(50, 2))
+    targets = ARM.solve_many(pressures, load).tip[:, :2]
+    for target in targets:
+        result = solve_tip_ik(ARM, target, load, MAX_PRESSURE)
+        assert result.success, result.reason
+        assert np.all(np.abs(result.pressures) <= MAX_PRESSURE)
+        tip = ARM.solve(result.pressures, load).tip
+        assert math.dist(tip[:2], target) < 1e-4
+        assert result.error < 1e-4
+
+
+@pytest.mark.parametrize('target', [(0.3, 0.0), (0.0, 0.0), (-0.2, -0.2)])
+def test_unreachable_target_fails_honestly(target):
+    """Truth: the tip can never be farther than the arm length (0.142 m) from the base, and
+    the workspace within the bounds excludes the base; IK says so without raising and returns
+    in-bounds pressures with the true remaining error."""
+    result = solve_tip_ik(ARM, target, tuple(LOAD), MAX_PRESSURE)
+    assert isinstance(result, IkResult)
+    assert not result.success
+    assert np.all(np.abs(result.pressures) <= MAX_PRESSURE)
+    tip = ARM.solve(result.pressures, tuple(LOAD)).tip
+    assert result.error == pytest.approx(math.dist(tip[:2], target), abs=1e-9)
+    assert result.error > 1e-3
+    assert 'unreachable' in result.reason
+
+
+def test_tight_bounds_are_respected():
+    """Truth: a target needing ~40 kPa cannot be reached with |p| <= 10 kPa; the best
+    answer sits on the bound."""
+    target = ARM.solve([40e3, 40e3], tuple(LOAD)).tip[:2]
+    result = solve_tip_ik(ARM, target, tuple(LOAD), 10e3)
+    assert not result.success
+    assert np.all(np.abs(result.pressures) <= 10e3 + 1e-9)
+    assert np.max(np.abs(result.pressures)) == pytest.approx(10e3)
+
+
+def test_warm_start_reaches_nearby_target_with_fewer_solves():
+    """Truth: starting from the previous goal's solution, a nearby goal is reached with no
+    more forward solves than a cold start."""
+    first = solve_tip_ik(ARM, ARM.solve([20e3, 30e3], tuple(LOAD)).tip[:2], tuple(LOAD))
+    target = ARM.solve([21e3, 29e3], tuple(LOAD)).tip[:2]
+    warm = solve_tip_ik(ARM, target, tuple(LOAD), warm_start=first.pressures)
+    cold = solve_tip_ik(ARM, target, tuple(LOAD))
+    assert warm.success and cold.success
+    assert warm.iterations <= cold.iterations
+
+
+def test_heading_target_is_met():
+    """Truth: round trip with orientation; (x, y, heading) of FK is reachable by construction."""
+    x, y, heading = ARM.solve([35e3, -20e3], tuple(LOAD)).tip
+    result = solve_tip_ik(ARM, (x, y), tuple(LOAD), MAX_PRESSURE, heading=heading)
+    assert result.success, result.reason
+    assert result.heading_error < 1e-3 and result.error < 1e-4
+
+
+def test_gravity_compensation_reproduces_fig4():
+    """Truth: paper 000 Fig. 4(b) - with the 0.294 N load on the arm, IK that models it reaches
+    the targets while IK that ignores it misses by far more (here: 1000x and > 10 mm)."""
+    result = run_arm_demo(ARM, LOAD, MAX_PRESSURE)
+    assert result.ok
+    comp, uncomp = result.miss['compensated'], result.miss['uncompensated']
+    assert np.all(comp < 1e-4)
+    assert np.all(uncomp > 0.01)
+    assert uncomp.mean() > 1000 * comp.mean()
+    # ignoring the load means planning too little pressure against it: the real tips sag to -y
+    sag = result.reached['uncompensated'][:, 1] - result.targets[:, 1]
+    assert np.all(sag < 0)
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    ({'target': (np.nan, 0.1)}, 'target'),
+    ({'target': (np.inf, 0.1)}, 'target'),
+    ({'target': (0.1, 0.1, 0.0)}, 'target'),
+    ({'target': (0.1,)}, 'target'),
+    ({'tip_force': (0.0, np.nan)}, 'tip_force'),
+    ({'warm_start': (1.0, 2.0, 3.0)}, 'warm_start'),
+    ({'warm_start': (np.nan, 2.0)}, 'warm_start'),
+    ({'max_pressure': -1.0}, 'max_pressure'),
+    ({'max_pressure': np.inf}, 'max_pressure'),
+    ({'heading': np.nan}, 'heading'),
+    ({'tolerance': 0.0}, 'tolerance'),
+])
+def test_bad_input_raises_value_error(kwargs, match):
+    """Bad input: NaN, infinite or wrongly sized values -> ValueError naming the argument."""
+    request = {'target': (0.1, 0.05), 'tip_force': (0.0, 0.0)} | kwargs
+    with pytest.raises(ValueError, match=match):
+        solve_tip_ik(ARM, **request)
