@@ -527,25 +527,39 @@ class PlanarArm:
 
         theta (B, n) flexible-arc angles [rad]; m_p (B, n) pressure moments [N m]; f (B, 1)
         complex tip force Fx + i Fy [N]. Planar vectors are complex numbers x + i y. Returns a
-        dict with 'rho' (B, n) = theta - M / K, the residual in angle units [rad], and the
-        backbone: 'full' (B, E) element angles, 'ends' (B, E) element end points.
+        dict with 'rho' (B, n) = theta - M / K, the residual in angle units [rad], 'full' (B, E)
+        element angles, 'ends' (B, E) element end points, and intermediate geometry.
         """
         lay = self._layout
-        idx, length = lay['flex_index'], lay['length']
+        length = lay['length']
         full = theta if lay['all_flex'] else self._full_angles(theta)
-        phi = np.cumsum(full, axis=1) - full  # tangent angle at each element's base
-        # arc of length l and angle a: chord = l e^{i phi} (e^{ia} - 1)/(ia)
-        #                                    = l e^{i(phi + a/2)} sin(a/2)/(a/2)
-        chord = length * np.exp(1j * (phi + 0.5 * full)) * _sinc(0.5 * full)
-        half = 0.5 * length * np.exp(1j * (phi + 0.25 * full)) * _sinc(0.25 * full)
+        w4 = np.exp(0.25j * full)  # e^{i a/4}; its powers give every rotation below
+        w2 = w4 * w4
+        w1 = w2 * w2
+        turn_end = np.cumprod(w1, axis=1)  # e^{i phi_end}: tangent at each element's end
+        base = turn_end / w1  # e^{i phi}: tangent at each element's base
+        zero = full == 0.0
+        any_zero = bool(zero.any())
+        inv = 1.0 / (np.where(zero, 1.0, full) if any_zero else full)
+        # arc of length l, angle a: chord = l e^{i phi} (e^{ia} - 1)/(ia)
+        #                                 = l e^{i(phi + a/2)} sin(a/2)/(a/2)
+        sinc2 = 2.0 * w2.imag * inv
+        sinc4 = 4.0 * w4.imag * inv
+        if any_zero:
+            sinc2[zero] = 1.0
+            sinc4[zero] = 1.0
+        chord = (length * sinc2) * (base * w2)
+        half = (0.5 * length * sinc4) * (base * w4)  # first half of the arc
         ends = np.cumsum(chord, axis=1)
-        tip = ends[:, -1:]
         mid = ends - chord + half  # arc midpoints c_k
-        lever = tip - mid if lay['all_flex'] else (tip - mid)[:, idx]  # d_k = r_tip - c_k
-        # moment of the dead load about c_k: (d_k x F)_z, with the eq. 3 pressure moment
-        moment = m_p + (np.conj(lever) * f).imag
+        lever = ends[:, -1:] - mid  # d_k = r_tip - c_k
+        lever_f = lever if lay['all_flex'] else lever[:, lay['flex_index']]
+        fx, fy = f.real, f.imag
+        # moment of the dead load about c_k, (d_k x F)_z, added to the eq. 3 pressure moment
+        moment = m_p + (lever_f.real * fy - lever_f.imag * fx)
         return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': full,
-                'phi': phi, 'chord': chord, 'ends': ends, 'mid': mid, 'lever': lever}
+                'w2': w2, 'base': base, 'turn_end': turn_end, 'inv': inv, 'chord': chord,
+                'ends': ends, 'mid': mid, 'lever': lever_f}
 
     def _jacobian_parts(self, eq, f):
         """Semiseparable Jacobian dR/dtheta (R = K rho [N m]) at the state ``eq``.
@@ -556,32 +570,31 @@ class PlanarArm:
         moves, dR_k/dtheta_j = -(g_j x F).
         """
         lay = self._layout
-        idx = lay['flex_index']
-        theta, lf = eq['theta'], lay['flex_length']
-        sel = (lambda a: a) if lay['all_flex'] else (lambda a: a[:, idx])
-        phi, chord, ends, mid = sel(eq['phi']), sel(eq['chord']), sel(eq['ends']), sel(eq['mid'])
-        tip = eq['ends'][:, -1:]
-        small = np.abs(theta) < _SMALL_ANGLE
-        any_small = bool(small.any())
-        safe = np.where(small, 1.0, theta) if any_small else theta
-        turn_end = np.exp(1j * (phi + theta))
-        h2 = ends - mid  # second half-chord of each arc
-        # d chord / d a = l e^{i phi} q'(a) with q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a
-        dchord = (lf * turn_end - chord) / safe
-        # d (second half-chord) / d a, the part from its own shape: (l/4) e^{i(phi + a/2)} q'(a/2)
-        dhalf = (0.5 * lf * turn_end - h2) / safe
-        if any_small:  # Taylor series of q' where the difference quotient would lose digits
-            t, lsm = theta[small], np.broadcast_to(lf, theta.shape)[small]
-            base = np.exp(1j * phi[small])
+        length = lay['length']
+        full, ends, turn_end = eq['full'], eq['ends'], eq['turn_end']
+        h2 = ends - eq['mid']  # second half-chord of each arc
+        # d chord / d a = l e^{i phi} q'(a), q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a
+        dchord = (length * turn_end - eq['chord']) * eq['inv']
+        # own-shape part of d (second half-chord) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
+        dhalf = (0.5 * length * turn_end - h2) * eq['inv']
+        small = np.abs(full) < _SMALL_ANGLE
+        if small.any():  # Taylor series of q' where the difference quotient would lose digits
+            t = full[small]
+            lsm = np.broadcast_to(length, full.shape)[small]
+            base = eq['base'][small]
             dchord[small] = lsm * base * (0.5j - t / 3 - 0.125j * t * t)
-            dhalf[small] = 0.25 * lsm * base * np.exp(0.5j * t) * (
+            dhalf[small] = 0.25 * lsm * base * eq['w2'][small] * (
                 0.5j - t / 6 - 0.03125j * t * t)
-        distal = 1j * (tip - ends)  # rotation of everything beyond the arc
+        distal = 1j * (ends[:, -1:] - ends)  # rotation of everything beyond the element
         g = dchord + distal
         dlever = 0.5j * h2 + dhalf + distal
-        eq['lower'] = (np.conj(eq['lever']) * f).real
-        eq['upper'] = -(np.conj(g) * f).imag
-        eq['diag'] = lay['flex_stiffness'] - (np.conj(dlever) * f).imag
+        if not lay['all_flex']:
+            g, dlever = g[:, lay['flex_index']], dlever[:, lay['flex_index']]
+        fx, fy = f.real, f.imag
+        lever = eq['lever']
+        eq['lower'] = lever.real * fx + lever.imag * fy
+        eq['upper'] = g.imag * fx - g.real * fy
+        eq['diag'] = lay['flex_stiffness'] - (dlever.real * fy - dlever.imag * fx)
         eq['g'] = g
         return eq
 
@@ -632,36 +645,66 @@ class PlanarArm:
         q = -q0 / q1
         return d0 + q[:, None] * d1
 
-    def _newton(self, theta, m_p, fc):
-        """Damped Newton from ``theta`` (B, n); returns (theta, state, norm (B,), iterations)."""
+    def _newton(self, theta, m_p, fc, picard=False):
+        """Damped Newton from ``theta`` (B, n); returns (theta, state, norm (B,), iterations).
+
+        Only rows still above the tolerance are iterated (the batch shrinks as rows
+        converge). ``picard``: first take one fixed-point step theta <- M(theta) / K (cheap,
+        no Jacobian) where it lowers the residual, which saves about one Newton iteration
+        from the pure-moment start under a moderate load.
+        """
         stiffness = self._layout['flex_stiffness']
         batch = theta.shape[0]
-        eq = self._equilibrium(theta, m_p, fc)
-        norm = np.max(np.abs(eq['rho']), axis=1)
+        theta = np.array(theta, dtype=float)
+        norm = np.empty(batch)
         iterations = np.zeros(batch, dtype=int)
-        for _ in range(self.max_iterations):
-            active = norm > self.tolerance
-            if not np.any(active):
-                break
-            iterations += active
-            self._jacobian_parts(eq, fc)
-            delta = self._newton_step(eq, eq['rho'] * stiffness)
-            delta[~active] = 0.0
-            step = np.ones(batch)
-            trial = self._equilibrium(theta - delta, m_p, fc)
+        # states own their arrays: the working theta below is updated in place
+        eq = self._equilibrium(theta.copy(), m_p, fc)
+        norm[:] = np.max(np.abs(eq['rho']), axis=1)
+        act = np.flatnonzero(norm > self.tolerance)
+        if picard and act.size:
+            sub = eq if act.size == batch else _take(eq, act)
+            trial = self._equilibrium(sub['theta'] - sub['rho'], m_p[act], fc[act])
             trial_norm = np.max(np.abs(trial['rho']), axis=1)
+            better = trial_norm < norm[act]
+            theta[act[better]] = trial['theta'][better]
+            norm[act[better]] = trial_norm[better]
+            if better.all() and act.size == batch:
+                eq = trial
+            elif better.any():
+                eq = self._equilibrium(theta.copy(), m_p, fc)
+            act = np.flatnonzero(norm > self.tolerance)
+        eq_act = _take(eq, act) if act.size < batch else eq
+        final = eq  # a state covering every row, valid while no row has moved since
+        for _ in range(self.max_iterations):
+            if act.size == 0:
+                break
+            iterations[act] += 1
+            f_act, m_act, base_norm = fc[act], m_p[act], norm[act]
+            self._jacobian_parts(eq_act, f_act)
+            delta = self._newton_step(eq_act, eq_act['rho'] * stiffness)
+            start = eq_act['theta']
+            trial = self._equilibrium(start - delta, m_act, f_act)
+            trial_norm = np.max(np.abs(trial['rho']), axis=1)
+            step = np.ones(act.size)
             for _ in range(30):  # backtracking where the residual did not decrease
-                worse = active & ~(trial_norm < norm) & (step > 1e-6)
+                worse = ~(trial_norm < base_norm) & (step > 1e-6)
                 if not np.any(worse):
                     break
                 step = np.where(worse, 0.5 * step, step)
-                trial = self._equilibrium(theta - step[:, None] * delta, m_p, fc)
+                trial = self._equilibrium(start - step[:, None] * delta, m_act, f_act)
                 trial_norm = np.max(np.abs(trial['rho']), axis=1)
-            stalled = active & ~(trial_norm < norm)
-            theta, eq, norm = trial['theta'], trial, trial_norm
-            if np.all(stalled | ~active):
-                break  # no row can improve: leave it to the continuation
-        return theta, eq, norm, iterations
+            improved = trial_norm < base_norm
+            theta[act] = trial['theta']
+            norm[act] = trial_norm
+            final = trial if act.size == batch else None
+            # rows that converged leave; rows that cannot improve are left to continuation
+            keep = improved & (trial_norm > self.tolerance)
+            eq_act = trial if keep.all() else _take(trial, np.flatnonzero(keep))
+            act = act[keep]
+        if final is None:
+            final = self._equilibrium(theta.copy(), m_p, fc)
+        return theta, final, norm, iterations
 
     def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
         """Batched Newton on the exact equilibrium; returns (ArmShapes, jac (B, 3, S) or None).
@@ -679,7 +722,7 @@ class PlanarArm:
         stiffness = lay['flex_stiffness']
         m_p = self.pressure_moments(p)[:, idx]
         theta = m_p / stiffness if theta0 is None else theta0
-        theta, eq, norm, iterations = self._newton(theta, m_p, fc)
+        theta, eq, norm, iterations = self._newton(theta, m_p, fc, picard=theta0 is None)
         for steps in (8, 32):
             failed = np.flatnonzero(~(norm <= self.tolerance))
             if failed.size == 0:
@@ -792,6 +835,11 @@ class PlanarArm:
         success = np.abs(error) <= self.paper_tolerance
         return ArmShapes(points=points, tip=tip, angles=theta, success=success,
                          iterations=iterations, residual=np.abs(error), method='paper')
+
+
+def _take(state: dict, rows: np.ndarray) -> dict:
+    """The rows ``rows`` of every batch array in a solver state dict."""
+    return {key: value[rows] for key, value in state.items()}
 
 
 # --------------------------------------------------------------------------- profile helpers

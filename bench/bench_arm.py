@@ -1,0 +1,114 @@
+"""Planar arm of paper 000: exact forward solve, batched solve, IK warm vs cold.
+
+Targets (issue 2): exact solve of one 40-subsegment segment under a dead tip load <= 200 us
+median (paper: 25 ms in MATLAB), against plain ``scipy.optimize.root`` with a finite-difference
+Jacobian on the same equations in the same run; ``solve_many`` >= 20,000 solves/s for a batch
+of 1,000; IK on the loaded two-segment arm warm-started <= 5 ms, cold <= 50 ms.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from scipy.optimize import root
+
+from softarm_ros.bench._harness import summary, time_calls
+
+NAME = 'arm'
+TITLE = 'planar arm (paper 000): exact solve vs scipy root, solve_many, IK warm/cold'
+
+
+def _arm():
+    from softarm_ros.models.discretized import PlanarArm, arm_operating_point
+    from softarm_ros.profile import load_profile, section
+
+    arm_section = section(load_profile('two_segment_arm'), 'arm')
+    load, max_pressure = arm_operating_point(arm_section)
+    return PlanarArm.from_dict(arm_section), load, max_pressure
+
+
+def _row(case, durations, **extra):
+    s = summary(durations)
+    return {'case': case, 'median_ms': s['median_s'] * 1e3, 'p99_ms': s['p99_s'] * 1e3,
+            'n': s['n'], **extra}
+
+
+def bench_single_segment(quick):
+    """One 60 mm segment, 40 arcs, 0.294 N dead load turning from call to call (like the
+    paper's speed test with a changing global force) and pressures from a seeded generator."""
+    from softarm_ros.models.discretized import PlanarArm
+
+    arm, load, max_pressure = _arm()
+    one = PlanarArm([arm.segments[0]])
+    rng = np.random.default_rng(0)
+    cases = [(np.array([p]), 0.294 * np.array([np.sin(a), -np.cos(a)]))
+             for p, a in zip(rng.uniform(-max_pressure, max_pressure, 64),
+                             rng.uniform(-0.5, 0.5, 64))]
+    ours = itertools.cycle(cases)
+    repeat = 200 if quick else 2000
+    t_ours = time_calls(lambda: one.solve(*next(ours)), repeat)
+
+    def scipy_root(p, f):
+        # the same equilibrium, solved by MINPACK hybr with a finite-difference Jacobian
+        lay = one._layout
+        m_p = one.pressure_moments(p[None, :])[:, lay['flex_index']]
+        fc = np.array([[f[0] + 1j * f[1]]])
+
+        def residual(theta):
+            return one._equilibrium(theta[None, :], m_p, fc)['rho'][0]
+
+        return root(residual, (m_p / lay['flex_stiffness'])[0], method='hybr', tol=1e-12)
+
+    # same answers (checked, not timed)
+    worst = max(np.max(np.abs(scipy_root(p, f).x - one.solve(p, f).angles)) for p, f in cases)
+    theirs = itertools.cycle(cases)
+    t_root = time_calls(lambda: scipy_root(*next(theirs)), max(20, repeat // 10))
+    ratio = float(np.median(t_root) / np.median(t_ours))
+    return [_row('exact solve, 1 segment x 40 arcs, 0.294 N load', t_ours,
+                 target='<= 0.200 ms', speedup=''),
+            _row('baseline: scipy.optimize.root hybr, finite-difference Jacobian', t_root,
+                 target='', speedup=f'ours {ratio:.1f}x faster (max angle diff {worst:.1e})')]
+
+
+def bench_solve_many(quick):
+    """Batch of 1,000 random pressure pairs on the loaded two-segment arm (81 elements)."""
+    arm, load, max_pressure = _arm()
+    rng = np.random.default_rng(1)
+    batch = rng.uniform(-max_pressure, max_pressure, size=(1000, 2))
+    durations = time_calls(lambda: arm.solve_many(batch, load), 3 if quick else 15, warmup=1)
+    shapes = arm.solve_many(batch, load)
+    rate = 1000 / float(np.median(durations))
+    return [_row('solve_many, batch 1000, two segments, 0.294 N load', durations,
+                 target='>= 20000 solves/s',
+                 speedup=f'{rate:,.0f} solves/s (all converged: {bool(shapes.success.all())})')]
+
+
+def bench_ik(quick):
+    """IK along a smooth circle of 40 targets (like Fig. 4c) on the loaded two-segment arm."""
+    from softarm_ros.ik import solve_tip_ik
+
+    arm, load, max_pressure = _arm()
+    angles = np.linspace(0, 2 * np.pi, 20 if quick else 40, endpoint=False)
+    pressures = np.column_stack([30e3 + 12e3 * np.cos(angles), 30e3 + 12e3 * np.sin(angles)])
+    targets = arm.solve_many(pressures, load).tip[:, :2]
+    warm_times, cold_times, warm_ok, cold_ok = [], [], 0, 0
+    previous = solve_tip_ik(arm, targets[-1], load, max_pressure).pressures
+    for target in targets:
+        warm_times.append(time_calls(lambda: solve_tip_ik(
+            arm, target, load, max_pressure, warm_start=previous), 1, warmup=0)[0])
+        result = solve_tip_ik(arm, target, load, max_pressure, warm_start=previous)
+        warm_ok += result.success
+        previous = result.pressures
+        cold_times.append(time_calls(lambda: solve_tip_ik(arm, target, load, max_pressure),
+                                     1, warmup=0)[0])
+        cold_ok += solve_tip_ik(arm, target, load, max_pressure).success
+    n = len(targets)
+    return [_row('IK warm-started from previous goal, loaded arm', np.array(warm_times),
+                 target='<= 5 ms', speedup=f'{warm_ok}/{n} reached'),
+            _row('IK cold start, loaded arm', np.array(cold_times), target='<= 50 ms',
+                 speedup=f'{cold_ok}/{n} reached')]
+
+
+def run(quick: bool = False) -> list[dict]:
+    return bench_single_segment(quick) + bench_solve_many(quick) + bench_ik(quick)
