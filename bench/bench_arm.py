@@ -9,6 +9,7 @@ of 1,000; IK on the loaded two-segment arm warm-started <= 5 ms, cold <= 50 ms.
 from __future__ import annotations
 
 import itertools
+import time
 
 import numpy as np
 from scipy.optimize import root
@@ -44,7 +45,7 @@ def bench_single_segment(quick):
     rng = np.random.default_rng(0)
     cases = [(np.array([p]), 0.294 * np.array([np.sin(a), -np.cos(a)]))
              for p, a in zip(rng.uniform(-max_pressure, max_pressure, 64),
-                             rng.uniform(-0.5, 0.5, 64))]
+                             rng.uniform(-0.5, 0.5, 64), strict=True)]
     ours = itertools.cycle(cases)
     repeat = 200 if quick else 2000
     t_ours = time_calls(lambda: one.solve(*next(ours)), repeat)
@@ -94,15 +95,16 @@ def bench_ik(quick):
     targets = arm.solve_many(pressures, load).tip[:, :2]
     warm_times, cold_times, warm_ok, cold_ok = [], [], 0, 0
     previous = solve_tip_ik(arm, targets[-1], load, max_pressure).pressures
-    for target in targets:
-        warm_times.append(time_calls(lambda: solve_tip_ik(
-            arm, target, load, max_pressure, warm_start=previous), 1, warmup=0)[0])
-        result = solve_tip_ik(arm, target, load, max_pressure, warm_start=previous)
-        warm_ok += result.success
-        previous = result.pressures
-        cold_times.append(time_calls(lambda: solve_tip_ik(arm, target, load, max_pressure),
-                                     1, warmup=0)[0])
-        cold_ok += solve_tip_ik(arm, target, load, max_pressure).success
+    for target in targets:  # each goal timed once: warm from the previous goal, then cold
+        start = time.perf_counter()
+        warm = solve_tip_ik(arm, target, load, max_pressure, warm_start=previous)
+        warm_times.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        cold = solve_tip_ik(arm, target, load, max_pressure)
+        cold_times.append(time.perf_counter() - start)
+        warm_ok += warm.success
+        cold_ok += cold.success
+        previous = warm.pressures
     n = len(targets)
     return [_row('IK warm-started from previous goal, loaded arm', np.array(warm_times),
                  target='<= 5 ms', speedup=f'{warm_ok}/{n} reached'),

@@ -21,8 +21,19 @@ from softarm_ros.models.discretized import PAPER_AREA_PRESSURES, PlanarArm
 DEFAULT_MAX_PRESSURE = PAPER_AREA_PRESSURES[-1]  # Pa, 9 psi: top of the paper's area table
 DEFAULT_TOLERANCE = 1e-5  # m, tip position error counted as reached (10 um)
 DEFAULT_HEADING_TOLERANCE = 1e-3  # rad
+# Stop as soon as the miss is this fraction of the tolerance (no polishing beyond).
+_POLISH = 0.01
 # Cold starts tried in order (fractions of max_pressure per segment) until one converges.
 _COLD_STARTS = (0.0, 0.5, -0.5, 0.9, -0.9)
+
+
+class _Reached(Exception):
+    """Raised inside the least-squares callbacks once the target is met well within tolerance,
+    to stop scipy from polishing a zero-residual solution further."""
+
+    def __init__(self, u):
+        super().__init__()
+        self.u = u
 
 
 @dataclass(frozen=True)
@@ -113,9 +124,11 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
     def residual(u):
         tj = evaluate(u)
         r = (tj.tip[:2] - goal) / scale
-        if want_heading:
-            r = np.append(r, _wrap(tj.tip[2] - goal_heading))
-        return r
+        heading_miss = _wrap(tj.tip[2] - goal_heading) if want_heading else 0.0
+        if (tj.shape.success and np.hypot(*r) * scale <= _POLISH * tolerance
+                and abs(heading_miss) <= _POLISH * heading_tolerance):
+            raise _Reached(np.array(u))
+        return np.append(r, heading_miss) if want_heading else r
 
     def jacobian(u):
         tj = evaluate(u)
@@ -132,10 +145,14 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
     for u0 in starts:
         if count[0] >= max_evaluations:
             break
-        fit = least_squares(residual, u0, jac=jacobian, bounds=(-1.0, 1.0), method='trf',
-                            x_scale=1.0, xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                            max_nfev=max(1, max_evaluations - count[0]))
-        u = np.clip(fit.x, -1.0, 1.0)
+        try:
+            fit = least_squares(residual, u0, jac=jacobian, bounds=(-1.0, 1.0), method='trf',
+                                x_scale=1.0, xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                                max_nfev=max(1, max_evaluations - count[0]))
+            u = fit.x
+        except _Reached as done:
+            u = done.u
+        u = np.clip(u, -1.0, 1.0)
         err, herr, tj = errors(u)
         reached = err <= tolerance and herr <= heading_tolerance and tj.shape.success
         candidate = (err + herr * scale, u, err, herr, tj, reached)
