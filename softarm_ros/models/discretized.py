@@ -819,17 +819,21 @@ class PlanarArm:
         theta, tip_angle = local_kinematics(force_angle)
         error = np.where(loaded, tip_angle - force_angle, 0.0)
         iterations = np.zeros(batch, dtype=int)
+        # The paper does not give Alpha; it starts at paper_relaxation and is halved for a row
+        # whenever its |Error| grows (heavy loads make the plain update oscillate).
+        alpha = np.full(batch, self.paper_relaxation)
         for _ in range(self.max_iterations):
             active = np.abs(error) > self.paper_tolerance
             if not np.any(active):
                 break
             iterations += active
-            force_angle = np.where(active, force_angle + self.paper_relaxation * error,
-                                   force_angle)
+            force_angle = np.where(active, force_angle + alpha * error, force_angle)
             new_theta, new_tip = local_kinematics(force_angle)
             theta = np.where(active[:, None], new_theta, theta)
             tip_angle = np.where(active, new_tip, tip_angle)
-            error = np.where(loaded, tip_angle - force_angle, 0.0)
+            new_error = np.where(loaded, tip_angle - force_angle, 0.0)
+            alpha = np.where(active & (np.abs(new_error) > np.abs(error)), 0.5 * alpha, alpha)
+            error = new_error
         points = self._points(theta)
         tip = np.column_stack([points[:, -1, 0], points[:, -1, 1], theta.sum(axis=1)])
         success = np.abs(error) <= self.paper_tolerance
