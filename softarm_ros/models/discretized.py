@@ -74,9 +74,11 @@ class ChamberAreaTable:
             raise ValueError('chamber area table: areas must be positive')
         object.__setattr__(self, 'pressures', tuple(float(v) for v in p))
         object.__setattr__(self, 'areas', tuple(float(v) for v in a))
+        object.__setattr__(self, '_p', p)  # arrays for np.interp (not fields)
+        object.__setattr__(self, '_a', a)
 
     def __call__(self, pressure):
-        return np.interp(np.abs(pressure), self.pressures, self.areas)
+        return np.interp(np.abs(pressure), self._p, self._a)
 
     def derivative(self, pressure):
         """d area / d |pressure| [m^2/Pa] (zero where clamped)."""
@@ -142,6 +144,8 @@ class Segment:
     def area(self, pressure):
         """Chamber cross-section [m^2] at gauge pressure ``pressure`` [Pa] (array ok)."""
         p = np.asarray(pressure, dtype=float)
+        if isinstance(self.chamber_area, ChamberAreaTable):
+            return self.chamber_area(p)
         if callable(self.chamber_area):
             return np.asarray(self.chamber_area(np.abs(p)), dtype=float) * np.ones_like(p)
         return np.full_like(p, self.chamber_area)
@@ -356,6 +360,7 @@ class PlanarArm:
             'all_flex': bool(flex.all()),
         }
         layout['flex_length'] = layout['length'][layout['flex_index']]
+        layout['arcs_per_segment'] = np.array([seg.subsegments for seg in segments])
         layout['flex_stiffness'] = layout['stiffness'][layout['flex_index']]
         object.__setattr__(self, '_layout', layout)
 
@@ -437,9 +442,14 @@ class PlanarArm:
         """Eq. 3 per element: (B, S) pressures [Pa] -> (B, E) moments [N m] (0 on links)."""
         lay = self._layout
         out = np.zeros((pressures.shape[0], lay['length'].size))
-        for i, seg in enumerate(self.segments):
-            out[:, lay['segment'] == i] = seg.pressure_moment(pressures[:, i])[:, None]
+        out[:, lay['flex_index']] = self._flex_moments(pressures)
         return out
+
+    def _flex_moments(self, pressures: np.ndarray) -> np.ndarray:
+        """Eq. 3 on the bending arcs only: (B, S) pressures [Pa] -> (B, n) moments [N m]."""
+        per_segment = np.column_stack([seg.pressure_moment(pressures[:, i])
+                                       for i, seg in enumerate(self.segments)])
+        return np.repeat(per_segment, self._layout['arcs_per_segment'], axis=1)
 
     def _pressure_moment_derivatives(self, pressures: np.ndarray) -> np.ndarray:
         """(B, S) -> (B, S) d M_p / d p of each segment [N m / Pa]."""
@@ -653,55 +663,69 @@ class PlanarArm:
         no Jacobian) where it lowers the residual, which saves about one Newton iteration
         from the pure-moment start under a moderate load.
         """
-        stiffness = self._layout['flex_stiffness']
+        stiffness, tol = self._layout['flex_stiffness'], self.tolerance
         batch = theta.shape[0]
-        theta = np.array(theta, dtype=float)
-        norm = np.empty(batch)
         iterations = np.zeros(batch, dtype=int)
         # states own their arrays: the working theta below is updated in place
-        eq = self._equilibrium(theta.copy(), m_p, fc)
-        norm[:] = np.max(np.abs(eq['rho']), axis=1)
-        act = np.flatnonzero(norm > self.tolerance)
-        if picard and act.size:
-            sub = eq if act.size == batch else _take(eq, act)
-            trial = self._equilibrium(sub['theta'] - sub['rho'], m_p[act], fc[act])
-            trial_norm = np.max(np.abs(trial['rho']), axis=1)
-            better = trial_norm < norm[act]
-            theta[act[better]] = trial['theta'][better]
-            norm[act[better]] = trial_norm[better]
-            if better.all() and act.size == batch:
-                eq = trial
+        eq = self._equilibrium(np.array(theta, dtype=float), m_p, fc)
+        theta = eq['theta'].copy()
+        norm = np.abs(eq['rho']).max(axis=1)
+        if picard and norm.max() > tol:
+            trial = self._equilibrium(theta - eq['rho'], m_p, fc)
+            trial_norm = np.abs(trial['rho']).max(axis=1)
+            better = trial_norm < norm
+            if better.all():
+                eq, norm = trial, trial_norm
+                theta = trial['theta'].copy()
             elif better.any():
+                theta[better] = trial['theta'][better]
+                norm[better] = trial_norm[better]
                 eq = self._equilibrium(theta.copy(), m_p, fc)
-            act = np.flatnonzero(norm > self.tolerance)
-        eq_act = _take(eq, act) if act.size < batch else eq
+        act = np.flatnonzero(norm > tol)
+        everyone = act.size == batch  # no fancy indexing while every row is active
+        eq_act = eq if everyone else _take(eq, act)
         final = eq  # a state covering every row, valid while no row has moved since
         for _ in range(self.max_iterations):
             if act.size == 0:
                 break
-            iterations[act] += 1
-            f_act, m_act, base_norm = fc[act], m_p[act], norm[act]
+            if everyone:
+                f_act, m_act, base_norm = fc, m_p, norm
+                iterations += 1
+            else:
+                f_act, m_act, base_norm = fc[act], m_p[act], norm[act]
+                iterations[act] += 1
             self._jacobian_parts(eq_act, f_act)
             delta = self._newton_step(eq_act, eq_act['rho'] * stiffness)
             start = eq_act['theta']
             trial = self._equilibrium(start - delta, m_act, f_act)
-            trial_norm = np.max(np.abs(trial['rho']), axis=1)
-            step = np.ones(act.size)
-            for _ in range(30):  # backtracking where the residual did not decrease
-                worse = ~(trial_norm < base_norm) & (step > 1e-6)
-                if not np.any(worse):
-                    break
-                step = np.where(worse, 0.5 * step, step)
-                trial = self._equilibrium(start - step[:, None] * delta, m_act, f_act)
-                trial_norm = np.max(np.abs(trial['rho']), axis=1)
+            trial_norm = np.abs(trial['rho']).max(axis=1)
             improved = trial_norm < base_norm
-            theta[act] = trial['theta']
-            norm[act] = trial_norm
-            final = trial if act.size == batch else None
+            if not improved.all():  # backtracking where the residual did not decrease
+                step = np.ones(act.size)
+                for _ in range(30):
+                    worse = ~(trial_norm < base_norm) & (step > 1e-6)
+                    if not worse.any():
+                        break
+                    step = np.where(worse, 0.5 * step, step)
+                    trial = self._equilibrium(start - step[:, None] * delta, m_act, f_act)
+                    trial_norm = np.abs(trial['rho']).max(axis=1)
+                improved = trial_norm < base_norm
+            if everyone:
+                theta[:], norm[:] = trial['theta'], trial_norm
+                final = trial
+            else:
+                theta[act], norm[act] = trial['theta'], trial_norm
+                final = None
             # rows that converged leave; rows that cannot improve are left to continuation
-            keep = improved & (trial_norm > self.tolerance)
-            eq_act = trial if keep.all() else _take(trial, np.flatnonzero(keep))
-            act = act[keep]
+            keep = improved & (trial_norm > tol)
+            if not keep.any():
+                break
+            if keep.all():
+                eq_act = trial
+            else:
+                eq_act = _take(trial, np.flatnonzero(keep))
+                act = act[keep]
+                everyone = False
         if final is None:
             final = self._equilibrium(theta.copy(), m_p, fc)
         return theta, final, norm, iterations
@@ -717,10 +741,9 @@ class PlanarArm:
         lay = self._layout
         idx = lay['flex_index']
         batch = p.shape[0]
-        fc = np.broadcast_to(f, (batch, 2))
-        fc = (fc[:, 0] + 1j * fc[:, 1])[:, None]
+        fc = (f[:, :1] + 1j * f[:, 1:]) * np.ones((batch, 1))  # (B, 1) complex force
         stiffness = lay['flex_stiffness']
-        m_p = self.pressure_moments(p)[:, idx]
+        m_p = self._flex_moments(p)
         theta = m_p / stiffness if theta0 is None else theta0
         theta, eq, norm, iterations = self._newton(theta, m_p, fc, picard=theta0 is None)
         for steps in (8, 32):
@@ -740,7 +763,8 @@ class PlanarArm:
         full, ends = eq['full'], eq['ends']
         points = np.zeros((batch, full.shape[1] + 1, 2))
         points[:, 1:, 0], points[:, 1:, 1] = ends.real, ends.imag
-        tip = np.column_stack([ends[:, -1].real, ends[:, -1].imag, full.sum(axis=1)])
+        tip = np.empty((batch, 3))
+        tip[:, 0], tip[:, 1], tip[:, 2] = ends[:, -1].real, ends[:, -1].imag, full.sum(axis=1)
         shapes = ArmShapes(points=points, tip=tip, angles=full, success=success,
                            iterations=iterations, residual=norm, method='exact')
         if not with_jacobian:
