@@ -543,33 +543,41 @@ class PlanarArm:
         lay = self._layout
         length = lay['length']
         full = theta if lay['all_flex'] else self._full_angles(theta)
-        w4 = np.exp(0.25j * full)  # e^{i a/4}; its powers give every rotation below
+        quarter = 0.25 * full
+        sin_q = np.sin(quarter)
+        w4 = np.empty(full.shape, dtype=complex)  # e^{i a/4}; its powers give every rotation
+        if np.abs(quarter).max() < 1.5:  # |a/4| < pi/2: cos from sin (cheaper than np.cos)
+            w4.real, w4.imag = np.sqrt(1.0 - sin_q * sin_q), sin_q
+        else:
+            w4.real, w4.imag = np.cos(quarter), sin_q
         w2 = w4 * w4
         w1 = w2 * w2
-        turn_end = np.cumprod(w1, axis=1)  # e^{i phi_end}: tangent at each element's end
-        base = turn_end / w1  # e^{i phi}: tangent at each element's base
+        base = np.empty_like(w1)  # e^{i phi}: tangent at each element's base
+        base[:, 0] = 1.0
+        np.cumprod(w1[:, :-1], axis=1, out=base[:, 1:])
         zero = full == 0.0
         any_zero = bool(zero.any())
         inv = 1.0 / (np.where(zero, 1.0, full) if any_zero else full)
-        # arc of length l, angle a: chord = l e^{i phi} (e^{ia} - 1)/(ia)
-        #                                 = l e^{i(phi + a/2)} sin(a/2)/(a/2)
-        sinc2 = 2.0 * w2.imag * inv
-        sinc4 = 4.0 * w4.imag * inv
+        # First half of an arc of length l, angle a (an arc of l/2, a/2):
+        #   (l/2) e^{i(phi + a/4)} sin(a/4)/(a/4); the second half is the first turned by a/2,
+        #   so the chord is half (1 + e^{ia/2}) = l e^{i(phi + a/2)} sin(a/2)/(a/2).
+        coef = (2.0 * length) * sin_q * inv
         if any_zero:
-            sinc2[zero] = 1.0
-            sinc4[zero] = 1.0
-        chord = (length * sinc2) * (base * w2)
-        half = (0.5 * length * sinc4) * (base * w4)  # first half of the arc
-        ends = np.cumsum(chord, axis=1)
-        mid = ends - chord + half  # arc midpoints c_k
+            coef[zero] = np.broadcast_to(0.5 * length, full.shape)[zero]
+        half = coef * (base * w4)
+        second = half * w2
+        ends = np.cumsum(half + second, axis=1)
+        mid = ends - second  # arc midpoints c_k
         lever = ends[:, -1:] - mid  # d_k = r_tip - c_k
-        lever_f = lever if lay['all_flex'] else lever[:, lay['flex_index']]
         fx, fy = f.real, f.imag
         # moment of the dead load about c_k, (d_k x F)_z, added to the eq. 3 pressure moment
-        moment = m_p + (lever_f.real * fy - lever_f.imag * fx)
+        load_moment = lever.real * fy - lever.imag * fx
+        if not lay['all_flex']:
+            load_moment = load_moment[:, lay['flex_index']]
+        moment = m_p + load_moment
         return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': full,
-                'w2': w2, 'base': base, 'turn_end': turn_end, 'inv': inv, 'chord': chord,
-                'ends': ends, 'mid': mid, 'lever': lever_f}
+                'w1': w1, 'w2': w2, 'base': base, 'inv': inv, 'half': half, 'second': second,
+                'ends': ends, 'lever': lever}
 
     def _jacobian_parts(self, eq, f):
         """Semiseparable Jacobian dR/dtheta (R = K rho [N m]) at the state ``eq``.
@@ -581,10 +589,11 @@ class PlanarArm:
         """
         lay = self._layout
         length = lay['length']
-        full, ends, turn_end = eq['full'], eq['ends'], eq['turn_end']
-        h2 = ends - eq['mid']  # second half-chord of each arc
+        full, ends, h2 = eq['full'], eq['ends'], eq['second']  # h2: second half-chord
+        turn_end = eq['base'] * eq['w1']  # e^{i(phi + a)}
+        chord = eq['half'] + h2
         # d chord / d a = l e^{i phi} q'(a), q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a
-        dchord = (length * turn_end - eq['chord']) * eq['inv']
+        dchord = (length * turn_end - chord) * eq['inv']
         # own-shape part of d (second half-chord) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
         dhalf = (0.5 * length * turn_end - h2) * eq['inv']
         small = np.abs(full) < _SMALL_ANGLE
@@ -601,7 +610,7 @@ class PlanarArm:
         if not lay['all_flex']:
             g, dlever = g[:, lay['flex_index']], dlever[:, lay['flex_index']]
         fx, fy = f.real, f.imag
-        lever = eq['lever']
+        lever = eq['lever'] if lay['all_flex'] else eq['lever'][:, lay['flex_index']]
         eq['lower'] = lever.real * fx + lever.imag * fy
         eq['upper'] = g.imag * fx - g.real * fy
         eq['diag'] = lay['flex_stiffness'] - (dlever.real * fy - dlever.imag * fx)
@@ -685,6 +694,7 @@ class PlanarArm:
         everyone = act.size == batch  # no fancy indexing while every row is active
         eq_act = eq if everyone else _take(eq, act)
         final = eq  # a state covering every row, valid while no row has moved since
+        ends = eq['ends'].copy()  # backbone of every row, updated as rows move
         for _ in range(self.max_iterations):
             if act.size == 0:
                 break
@@ -711,10 +721,10 @@ class PlanarArm:
                     trial_norm = np.abs(trial['rho']).max(axis=1)
                 improved = trial_norm < base_norm
             if everyone:
-                theta[:], norm[:] = trial['theta'], trial_norm
+                theta[:], norm[:], ends[:] = trial['theta'], trial_norm, trial['ends']
                 final = trial
             else:
-                theta[act], norm[act] = trial['theta'], trial_norm
+                theta[act], norm[act], ends[act] = trial['theta'], trial_norm, trial['ends']
                 final = None
             # rows that converged leave; rows that cannot improve are left to continuation
             keep = improved & (trial_norm > tol)
@@ -726,8 +736,9 @@ class PlanarArm:
                 eq_act = _take(trial, np.flatnonzero(keep))
                 act = act[keep]
                 everyone = False
-        if final is None:
-            final = self._equilibrium(theta.copy(), m_p, fc)
+        if final is None:  # only what the shapes need; _solve_exact completes it if asked
+            full = theta if self._layout['all_flex'] else self._full_angles(theta)
+            final = {'theta': theta, 'full': full, 'ends': ends}
         return theta, final, norm, iterations
 
     def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
@@ -755,10 +766,11 @@ class PlanarArm:
                 sub_theta, sub_eq, sub_norm, sub_it = self._newton(
                     sub_theta, m_p[failed], fraction * fc[failed])
                 iterations[failed] += sub_it
-            for key, value in sub_eq.items():
-                if key in eq:
-                    eq[key][failed] = value
+            ends = eq['ends'].copy()
+            ends[failed] = sub_eq['ends']
             theta[failed], norm[failed] = sub_theta, sub_norm
+            full = theta if lay['all_flex'] else self._full_angles(theta)
+            eq = {'theta': theta, 'full': full, 'ends': ends}
         success = np.isfinite(norm) & (norm <= self.tolerance)
         full, ends = eq['full'], eq['ends']
         points = np.zeros((batch, full.shape[1] + 1, 2))
@@ -770,6 +782,8 @@ class PlanarArm:
         if not with_jacobian:
             return shapes, None
         # implicit function theorem: dR/dp_s = -dM_p/dp_s on the arcs of segment s
+        if 'lever' not in eq:
+            eq = self._equilibrium(theta.copy(), m_p, fc)
         self._jacobian_parts(eq, fc)
         dmdp = self._pressure_moment_derivatives(p)  # (B, S)
         seg = lay['segment'][idx]
