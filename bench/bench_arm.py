@@ -67,9 +67,9 @@ def bench_single_segment(quick):
     t_root = time_calls(lambda: scipy_root(*next(theirs)), max(20, repeat // 10))
     ratio = float(np.median(t_root) / np.median(t_ours))
     return [_row('exact solve, 1 segment x 40 arcs, 0.294 N load', t_ours,
-                 target='<= 0.200 ms', speedup=''),
+                 target='<= 0.200 ms', result=''),
             _row('baseline: scipy.optimize.root hybr, finite-difference Jacobian', t_root,
-                 target='', speedup=f'ours {ratio:.1f}x faster (max angle diff {worst:.1e})')]
+                 target='', result=f'ours {ratio:.1f}x faster (max angle diff {worst:.1e})')]
 
 
 def bench_solve_many(quick):
@@ -82,7 +82,7 @@ def bench_solve_many(quick):
     rate = 1000 / float(np.median(durations))
     return [_row('solve_many, batch 1000, two segments, 0.294 N load', durations,
                  target='>= 20000 solves/s',
-                 speedup=f'{rate:,.0f} solves/s (all converged: {bool(shapes.success.all())})')]
+                 result=f'{rate:,.0f} solves/s (all converged: {bool(shapes.success.all())})')]
 
 
 def bench_ik(quick):
@@ -107,10 +107,31 @@ def bench_ik(quick):
         previous = warm.pressures
     n = len(targets)
     return [_row('IK warm-started from previous goal, loaded arm', np.array(warm_times),
-                 target='<= 5 ms', speedup=f'{warm_ok}/{n} reached'),
+                 target='<= 5 ms', result=f'{warm_ok}/{n} reached'),
             _row('IK cold start, loaded arm', np.array(cold_times), target='<= 50 ms',
-                 speedup=f'{cold_ok}/{n} reached')]
+                 result=f'{cold_ok}/{n} reached')]
+
+
+def paper_vs_exact(quick):
+    """Not a timing: tip distance between method='paper' and 'exact' on the two-segment arm,
+    500 random pressure pairs within the bounds, per dead load (docs/models.md, paper 000)."""
+    arm, _, max_pressure = _arm()
+    rng = np.random.default_rng(0)
+    batch = rng.uniform(-max_pressure, max_pressure, size=(100 if quick else 500, 2))
+    rows = []
+    for load in (0.01, 0.05, 0.1, 0.294):
+        exact = arm.solve_many(batch, (0.0, -load))
+        paper = arm.solve_many(batch, (0.0, -load), method='paper')
+        diff = 100 * np.hypot(*(exact.tip[:, :2] - paper.tip[:, :2]).T) / arm.length
+        rows.append({'case': f'paper vs exact tip distance, {load} N load (% of length)',
+                     'median_ms': '', 'p99_ms': '', 'n': len(batch),
+                     'target': '',
+                     'result': f'median {np.median(diff):.2f}, p95 {np.percentile(diff, 95):.2f}, '
+                               f'max {diff.max():.2f}; paper converged '
+                               f'{100 * paper.success.mean():.0f} %'})
+    return rows
 
 
 def run(quick: bool = False) -> list[dict]:
-    return bench_single_segment(quick) + bench_solve_many(quick) + bench_ik(quick)
+    return (bench_single_segment(quick) + bench_solve_many(quick) + bench_ik(quick)
+            + paper_vs_exact(quick))
