@@ -296,3 +296,32 @@ def test_bad_parameters_raise():
         PlanarArm.from_dict({'segments': [], 'stiffness': 1})
     with pytest.raises(ValueError, match='interface_lengths'):
         PlanarArm([Segment(0.06, E, I, W)] * 2, interface_lengths=(0.01, 0.02))
+
+
+@pytest.mark.parametrize('pressures', [(25e3, -12e3), (0.0, 0.0)])
+def test_newton_jacobian_matches_finite_differences(pressures):
+    """Truth: central finite differences of the equilibrium residual; the analytic
+    semiseparable Jacobian (rigid interface and near-zero arc angles included) is exact, and
+    the O(n) batch sweep solves the same linear system as dense LAPACK."""
+    arm = PlanarArm.from_yaml('two_segment_arm')
+    p = np.array([pressures])
+    force = np.array([[0.05 - 0.294j]])
+    m_p = arm._flex_moments(p)
+    theta = arm.solve(pressures, (0.05, -0.294)).angles[None, arm._layout['flex_index']] * 0.9
+    theta[0, 5] = 1e-7  # exercise the small-angle series
+    eq = arm._jacobian_parts(arm._equilibrium(theta, m_p, force), force)
+    jac = arm._dense_jacobian(eq)[0]
+    stiffness = arm._layout['flex_stiffness']
+    step = 1e-7
+    fd = np.empty_like(jac)
+    for j in range(theta.shape[1]):
+        up, down = theta.copy(), theta.copy()
+        up[0, j] += step
+        down[0, j] -= step
+        fd[:, j] = stiffness * (arm._equilibrium(up, m_p, force)['rho'][0]
+                                - arm._equilibrium(down, m_p, force)['rho'][0]) / (2 * step)
+    np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-9 * np.abs(jac).max())
+    rhs = np.random.default_rng(3).normal(size=(16, theta.shape[1]))
+    batch = {key: np.repeat(value, 16, axis=0) for key, value in eq.items()}
+    np.testing.assert_allclose(arm._newton_step(batch, rhs), np.linalg.solve(jac, rhs.T).T,
+                               rtol=1e-9, atol=1e-12)

@@ -582,40 +582,68 @@ class PlanarArm:
     def _jacobian_parts(self, eq, f):
         """Semiseparable Jacobian dR/dtheta (R = K rho [N m]) at the state ``eq``.
 
-        Adds 'lower' a_k (row k, columns j < k), 'upper' b_j (column j, rows k < j), 'diag'
-        (B, n) and 'g' (B, n) complex d r_tip / d theta_j. For j < k the distal part rotates
-        rigidly, d(d_k)/d theta_j = i d_k, so dR_k/dtheta_j = d_k . F; for j > k only the tip
-        moves, dR_k/dtheta_j = -(g_j x F).
+        Adds 'lower' a_k (row k, columns j < k), 'upper' b_j (column j, rows k < j) and
+        'diag' (B, n). With d_k = r_tip - c_k: for j < k the distal part turns rigidly,
+        d(d_k)/d theta_j = i d_k, so dR_k/dtheta_j = d_k . F; for j > k only the tip moves,
+        dR_k/dtheta_j = -(g_j x F) with g_j = d r_tip / d theta_j (:meth:`_tip_gradient`).
+        Everything is formed as real dot/cross products with F; (i z) x F = -(z . F).
         """
         lay = self._layout
         length = lay['length']
-        full, ends, h2 = eq['full'], eq['ends'], eq['second']  # h2: second half-chord
-        turn_end = eq['base'] * eq['w1']  # e^{i(phi + a)}
-        chord = eq['half'] + h2
-        # d chord / d a = l e^{i phi} q'(a), q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a
-        dchord = (length * turn_end - chord) * eq['inv']
-        # own-shape part of d (second half-chord) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
-        dhalf = (0.5 * length * turn_end - h2) * eq['inv']
-        small = np.abs(full) < _SMALL_ANGLE
-        if small.any():  # Taylor series of q' where the difference quotient would lose digits
-            t = full[small]
-            lsm = np.broadcast_to(length, full.shape)[small]
-            base = eq['base'][small]
-            dchord[small] = lsm * base * (0.5j - t / 3 - 0.125j * t * t)
-            dhalf[small] = 0.25 * lsm * base * eq['w2'][small] * (
-                0.5j - t / 6 - 0.03125j * t * t)
-        distal = 1j * (ends[:, -1:] - ends)  # rotation of everything beyond the element
-        g = dchord + distal
-        dlever = 0.5j * h2 + dhalf + distal
-        if not lay['all_flex']:
-            g, dlever = g[:, lay['flex_index']], dlever[:, lay['flex_index']]
         fx, fy = f.real, f.imag
-        lever = eq['lever'] if lay['all_flex'] else eq['lever'][:, lay['flex_index']]
-        eq['lower'] = lever.real * fx + lever.imag * fy
-        eq['upper'] = g.imag * fx - g.real * fy
-        eq['diag'] = lay['flex_stiffness'] - (dlever.real * fy - dlever.imag * fx)
-        eq['g'] = g
+
+        def cross(z):
+            return z.real * fy - z.imag * fx
+
+        def dot(z):
+            return z.real * fx + z.imag * fy
+
+        ends, second, inv = eq['ends'], eq['second'], eq['inv']
+        cross_turn = cross(eq['base'] * eq['w1'])  # e^{i(phi + a)} x F
+        cross_second = cross(second)
+        # d chord / d a = l e^{i phi} q'(a), q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a;
+        # own-shape part of d (second half) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
+        cross_dchord = (length * cross_turn - cross(eq['half']) - cross_second) * inv
+        cross_dhalf = (0.5 * length * cross_turn - cross_second) * inv
+        full = eq['full']
+        small = np.abs(full) < _SMALL_ANGLE
+        if small.any():
+            dchord, dhalf = self._small_angle_derivatives(eq, small)
+            rows = np.nonzero(small)[0]
+            cross_dchord[small] = (dchord.real * fy[rows, 0] - dchord.imag * fx[rows, 0])
+            cross_dhalf[small] = (dhalf.real * fy[rows, 0] - dhalf.imag * fx[rows, 0])
+        distal = dot(ends[:, -1:] - ends)  # (r_tip - r_end_j) . F
+        upper = distal - cross_dchord
+        diag = distal - cross_dhalf + 0.5 * dot(second)
+        lever = eq['lever']
+        if not lay['all_flex']:
+            idx = lay['flex_index']
+            upper, diag, lever = upper[:, idx], diag[:, idx], lever[:, idx]
+        eq['lower'] = dot(lever)
+        eq['upper'] = upper
+        eq['diag'] = lay['flex_stiffness'] + diag
         return eq
+
+    def _small_angle_derivatives(self, eq, small):
+        """Taylor series of d chord/da and d(second half)/da at the ``small`` entries."""
+        t = eq['full'][small]
+        lsm = np.broadcast_to(self._layout['length'], small.shape)[small]
+        base = eq['base'][small]
+        dchord = lsm * base * (0.5j - t / 3 - 0.125j * t * t)
+        dhalf = 0.25 * lsm * base * eq['w2'][small] * (0.5j - t / 6 - 0.03125j * t * t)
+        return dchord, dhalf
+
+    def _tip_gradient(self, eq):
+        """g_j = d r_tip / d theta_j (B, n) complex [m/rad]: own chord change + rigid turn."""
+        length = self._layout['length']
+        ends = eq['ends']
+        turn_end = eq['base'] * eq['w1']
+        dchord = (length * turn_end - eq['half'] - eq['second']) * eq['inv']
+        small = np.abs(eq['full']) < _SMALL_ANGLE
+        if small.any():
+            dchord[small] = self._small_angle_derivatives(eq, small)[0]
+        g = dchord + 1j * (ends[:, -1:] - ends)
+        return g if self._layout['all_flex'] else g[:, self._layout['flex_index']]
 
     @staticmethod
     def _dense_jacobian(eq):
@@ -792,7 +820,7 @@ class PlanarArm:
             rhs[:, seg == s, s] = dmdp[:, s:s + 1]
         dtheta = np.linalg.solve(self._dense_jacobian(eq), rhs)  # (B, n, S)
         jac = np.empty((batch, 3, self.n_segments))
-        dtip = np.einsum('bn,bns->bs', eq['g'], dtheta)
+        dtip = np.einsum('bn,bns->bs', self._tip_gradient(eq), dtheta)
         jac[:, 0, :], jac[:, 1, :] = dtip.real, dtip.imag
         jac[:, 2, :] = dtheta.sum(axis=1)
         return shapes, jac
