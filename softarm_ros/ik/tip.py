@@ -108,16 +108,23 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
     scale = arm.length  # residuals as fractions of the arm length
     cache: dict = {}
     count = [0]
+    previous_pressures = [None]
 
     def evaluate(u):
         key = u.tobytes()
         if key not in cache:
             count[0] += 1
-            previous = cache.get('angles')
-            tj = arm.tip_jacobian(u * bound, force, initial_angles=previous)
+            pressures = u * bound
+            guess = None
+            previous = cache.get('last')
+            if previous is not None:  # first-order predictor of the shape (IFT sensitivity)
+                guess = previous.shape.angles + previous.angle_jacobian @ (
+                    pressures - previous_pressures[0])
+            tj = arm.tip_jacobian(pressures, force, initial_angles=guess)
             cache.clear()
             if tj.shape.success:
-                cache['angles'] = tj.shape.angles
+                cache['last'] = tj
+                previous_pressures[0] = pressures
             cache[key] = tj
         return cache[key]
 

@@ -254,11 +254,13 @@ class TipJacobian:
     """Tip pose and its sensitivity to the pressures (implicit function theorem, exact model).
 
     tip: (3,) [m, m, rad]; jacobian: (3, S) d tip / d pressure [m/Pa, m/Pa, rad/Pa];
-    shape: the solved :class:`ArmShape`.
+    angle_jacobian: (N, S) d element angles / d pressure [rad/Pa] (a first-order predictor
+    of the shape at nearby pressures); shape: the solved :class:`ArmShape`.
     """
 
     tip: np.ndarray
     jacobian: np.ndarray
+    angle_jacobian: np.ndarray
     shape: ArmShape
 
 
@@ -493,9 +495,12 @@ class PlanarArm:
         p = self._pressures(pressures, batch=False)
         f = _as_forces(tip_force, 1)
         theta0 = None if initial_angles is None else self._initial_angles(initial_angles, 1)
-        shapes, jac = self._solve_exact(p, f, theta0, with_jacobian=True)
+        shapes, (jac, dtheta) = self._solve_exact(p, f, theta0, with_jacobian=True)
         shape = shapes[0]
-        return TipJacobian(tip=np.array(shape.tip), jacobian=jac[0], shape=shape)
+        angle_jac = np.zeros((self.n_elements, self.n_segments))
+        angle_jac[self._layout['flex_index']] = dtheta[0]
+        return TipJacobian(tip=np.array(shape.tip), jacobian=jac[0],
+                           angle_jacobian=angle_jac, shape=shape)
 
     # ------------------------------------------------------------------ internals
 
@@ -605,8 +610,7 @@ class PlanarArm:
         # own-shape part of d (second half) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
         cross_dchord = (length * cross_turn - cross(eq['half']) - cross_second) * inv
         cross_dhalf = (0.5 * length * cross_turn - cross_second) * inv
-        full = eq['full']
-        small = np.abs(full) < _SMALL_ANGLE
+        small = (np.abs(eq['full']) < _SMALL_ANGLE) & lay['flex']  # links are never needed
         if small.any():
             dchord, dhalf = self._small_angle_derivatives(eq, small)
             rows = np.nonzero(small)[0]
@@ -639,7 +643,7 @@ class PlanarArm:
         ends = eq['ends']
         turn_end = eq['base'] * eq['w1']
         dchord = (length * turn_end - eq['half'] - eq['second']) * eq['inv']
-        small = np.abs(eq['full']) < _SMALL_ANGLE
+        small = (np.abs(eq['full']) < _SMALL_ANGLE) & self._layout['flex']
         if small.any():
             dchord[small] = self._small_angle_derivatives(eq, small)[0]
         g = dchord + 1j * (ends[:, -1:] - ends)
@@ -770,7 +774,10 @@ class PlanarArm:
         return theta, final, norm, iterations
 
     def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
-        """Batched Newton on the exact equilibrium; returns (ArmShapes, jac (B, 3, S) or None).
+        """Batched Newton on the exact equilibrium.
+
+        Returns (ArmShapes, None) or, with_jacobian, (ArmShapes, (d tip/dp (B, 3, S),
+        d theta/dp (B, n, S))).
 
         Starts from the pure-moment arcs (eq. 4 with no load) unless ``theta0`` is given. Rows
         where damped Newton stalls (heavy loads on strongly bent arms) are solved again by
@@ -823,7 +830,7 @@ class PlanarArm:
         dtip = np.einsum('bn,bns->bs', self._tip_gradient(eq), dtheta)
         jac[:, 0, :], jac[:, 1, :] = dtip.real, dtip.imag
         jac[:, 2, :] = dtheta.sum(axis=1)
-        return shapes, jac
+        return shapes, (jac, dtheta)
 
     # ------------------------------------------------------------------ paper algorithms
 
