@@ -24,6 +24,7 @@ See docs/models.md (paper 000) for the readings of unclear passages.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field
@@ -548,7 +549,11 @@ class PlanarArm:
         lay = self._layout
         length = lay['length']
         full = theta if lay['all_flex'] else self._full_angles(theta)
-        quarter = 0.25 * full
+        # Shift every angle by 1e-300 away from 0: identical to full for |a| > 1e-284, and a
+        # straight element (a = 0, e.g. a rigid link) becomes one turned by 1e-300 rad, so
+        # sin(x)/x needs no special case (sin(x) == x exactly for such x).
+        shifted = full + np.copysign(1e-300, full)
+        quarter = 0.25 * shifted
         sin_q = np.sin(quarter)
         w4 = np.empty(full.shape, dtype=complex)  # e^{i a/4}; its powers give every rotation
         if np.abs(quarter).max() < 1.5:  # |a/4| < pi/2: cos from sin (cheaper than np.cos)
@@ -560,15 +565,11 @@ class PlanarArm:
         base = np.empty_like(w1)  # e^{i phi}: tangent at each element's base
         base[:, 0] = 1.0
         np.cumprod(w1[:, :-1], axis=1, out=base[:, 1:])
-        zero = full == 0.0
-        any_zero = bool(zero.any())
-        inv = 1.0 / (np.where(zero, 1.0, full) if any_zero else full)
+        inv = 1.0 / shifted
         # First half of an arc of length l, angle a (an arc of l/2, a/2):
         #   (l/2) e^{i(phi + a/4)} sin(a/4)/(a/4); the second half is the first turned by a/2,
         #   so the chord is half (1 + e^{ia/2}) = l e^{i(phi + a/2)} sin(a/2)/(a/2).
         coef = (2.0 * length) * sin_q * inv
-        if any_zero:
-            coef[zero] = np.broadcast_to(0.5 * length, full.shape)[zero]
         half = coef * (base * w4)
         second = half * w2
         ends = np.cumsum(half + second, axis=1)
@@ -651,12 +652,12 @@ class PlanarArm:
 
     @staticmethod
     def _dense_jacobian(eq):
+        """The (B, n, n) matrix of the semiseparable parts in ``eq``."""
         lower, upper, diag = eq['lower'], eq['upper'], eq['diag']
         n = diag.shape[1]
-        row = np.arange(n)[:, None]
-        col = np.arange(n)[None, :]
-        jac = np.where(col < row, lower[:, :, None], upper[:, None, :])
-        jac[:, np.arange(n), np.arange(n)] = diag
+        below = _strictly_lower(n)
+        jac = np.where(below, lower[:, :, None], upper[:, None, :])
+        jac.reshape(jac.shape[0], -1)[:, ::n + 1] = diag
         return jac
 
     @classmethod
@@ -672,6 +673,9 @@ class PlanarArm:
         batch, n = rhs.shape
         if batch < _STRUCTURED_MIN_BATCH:
             jac = cls._dense_jacobian(eq)
+            if batch == 1:
+                _, _, x, info = _dgesv(jac[0], rhs[0])
+                return x[None, :] if info == 0 else np.zeros_like(rhs)
             out = np.empty_like(rhs)
             for b in range(batch):
                 _, _, out[b], info = _dgesv(jac[b], rhs[b])
@@ -709,15 +713,14 @@ class PlanarArm:
         iterations = np.zeros(batch, dtype=int)
         # states own their arrays: the working theta below is updated in place
         eq = self._equilibrium(np.array(theta, dtype=float), m_p, fc)
-        theta = eq['theta'].copy()
+        theta = eq['theta']
         norm = np.abs(eq['rho']).max(axis=1)
         if picard and norm.max() > tol:
             trial = self._equilibrium(theta - eq['rho'], m_p, fc)
             trial_norm = np.abs(trial['rho']).max(axis=1)
             better = trial_norm < norm
             if better.all():
-                eq, norm = trial, trial_norm
-                theta = trial['theta'].copy()
+                eq, norm, theta = trial, trial_norm, trial['theta']
             elif better.any():
                 theta[better] = trial['theta'][better]
                 norm[better] = trial_norm[better]
@@ -726,7 +729,7 @@ class PlanarArm:
         everyone = act.size == batch  # no fancy indexing while every row is active
         eq_act = eq if everyone else _take(eq, act)
         final = eq  # a state covering every row, valid while no row has moved since
-        ends = eq['ends'].copy()  # backbone of every row, updated as rows move
+        ends = eq['ends']  # backbone of every row, updated as rows move
         for _ in range(self.max_iterations):
             if act.size == 0:
                 break
@@ -752,8 +755,8 @@ class PlanarArm:
                     trial = self._equilibrium(start - step[:, None] * delta, m_act, f_act)
                     trial_norm = np.abs(trial['rho']).max(axis=1)
                 improved = trial_norm < base_norm
-            if everyone:
-                theta[:], norm[:], ends[:] = trial['theta'], trial_norm, trial['ends']
+            if everyone:  # rebind (the trial's arrays are not used elsewhere)
+                theta, norm, ends = trial['theta'], trial_norm, trial['ends']
                 final = trial
             else:
                 theta[act], norm[act], ends[act] = trial['theta'], trial_norm, trial['ends']
@@ -912,6 +915,12 @@ class PlanarArm:
         success = np.abs(error) <= self.paper_tolerance
         return ArmShapes(points=points, tip=tip, angles=theta, success=success,
                          iterations=iterations, residual=np.abs(error), method='paper')
+
+
+@functools.lru_cache(maxsize=16)
+def _strictly_lower(n: int) -> np.ndarray:
+    """(n, n) mask of the entries below the diagonal."""
+    return np.tri(n, n, -1, dtype=bool)
 
 
 def _take(state: dict, rows: np.ndarray) -> dict:
