@@ -77,6 +77,7 @@ class ChamberAreaTable:
         object.__setattr__(self, 'areas', tuple(float(v) for v in a))
         object.__setattr__(self, '_p', p)  # arrays for np.interp (not fields)
         object.__setattr__(self, '_a', a)
+        object.__setattr__(self, '_slopes', np.diff(a) / np.diff(p))
 
     def __call__(self, pressure):
         return np.interp(np.abs(pressure), self._p, self._a)
@@ -84,12 +85,11 @@ class ChamberAreaTable:
     def derivative(self, pressure):
         """d area / d |pressure| [m^2/Pa] (zero where clamped)."""
         p = np.abs(np.asarray(pressure, dtype=float))
-        if len(self.pressures) < 2:
+        if self._slopes.size == 0:
             return np.zeros_like(p)
-        slopes = np.diff(self.areas) / np.diff(self.pressures)
-        idx = np.clip(np.searchsorted(self.pressures, p, side='right') - 1, 0, len(slopes) - 1)
-        inside = (p >= self.pressures[0]) & (p < self.pressures[-1])
-        return np.where(inside, slopes[idx], 0.0)
+        idx = np.searchsorted(self._p, p, side='right') - 1
+        inside = (idx >= 0) & (idx < self._slopes.size)
+        return np.where(inside, self._slopes[np.clip(idx, 0, self._slopes.size - 1)], 0.0)
 
 
 PAPER_CHAMBER_AREA = ChamberAreaTable()
@@ -828,7 +828,11 @@ class PlanarArm:
         rhs = np.zeros((batch, idx.size, self.n_segments))
         for s in range(self.n_segments):
             rhs[:, seg == s, s] = dmdp[:, s:s + 1]
-        dtheta = np.linalg.solve(self._dense_jacobian(eq), rhs)  # (B, n, S)
+        jac_theta = self._dense_jacobian(eq)
+        if batch == 1:
+            dtheta = _dgesv(jac_theta[0], rhs[0])[2][None]
+        else:
+            dtheta = np.linalg.solve(jac_theta, rhs)  # (B, n, S)
         jac = np.empty((batch, 3, self.n_segments))
         dtip = np.einsum('bn,bns->bs', self._tip_gradient(eq), dtheta)
         jac[:, 0, :], jac[:, 1, :] = dtip.real, dtip.imag
