@@ -94,7 +94,7 @@ def bench_ik(quick):
     pressures = np.column_stack([30e3 + 12e3 * np.cos(angles), 30e3 + 12e3 * np.sin(angles)])
     targets = arm.solve_many(pressures, load).tip[:, :2]
     warm_times, cold_times, warm_ok, cold_ok = [], [], 0, 0
-    previous = solve_tip_ik(arm, targets[-1], load, max_pressure).pressures
+    previous = solve_tip_ik(arm, targets[-1], load, max_pressure)
     for target in targets:  # each goal timed once: warm from the previous goal, then cold
         start = time.perf_counter()
         warm = solve_tip_ik(arm, target, load, max_pressure, warm_start=previous)
@@ -104,7 +104,7 @@ def bench_ik(quick):
         cold_times.append(time.perf_counter() - start)
         warm_ok += warm.success
         cold_ok += cold.success
-        previous = warm.pressures
+        previous = warm  # the whole IkResult: pressures and arm shape
     n = len(targets)
     return [_row('IK warm-started from previous goal, loaded arm', np.array(warm_times),
                  target='<= 5 ms', result=f'{warm_ok}/{n} reached'),

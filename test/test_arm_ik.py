@@ -72,6 +72,22 @@ def test_warm_start_reaches_nearby_target_with_fewer_solves():
     assert warm.iterations <= cold.iterations
 
 
+def test_warm_start_from_previous_result():
+    """Truth: the previous IkResult (pressures and shape) as warm start reaches the same
+    target as pressures alone, with no more forward solves; a result from another arm is
+    rejected."""
+    first = solve_tip_ik(ARM, ARM.solve([20e3, 30e3], tuple(LOAD)).tip[:2], tuple(LOAD))
+    target = ARM.solve([21e3, 29e3], tuple(LOAD)).tip[:2]
+    by_result = solve_tip_ik(ARM, target, tuple(LOAD), warm_start=first)
+    by_pressures = solve_tip_ik(ARM, target, tuple(LOAD), warm_start=first.pressures)
+    assert by_result.success and by_pressures.success
+    np.testing.assert_allclose(by_result.tip[:2], target, atol=1e-5)
+    assert by_result.iterations <= by_pressures.iterations
+    other = PlanarArm([ARM.segments[0]])
+    with pytest.raises(ValueError, match='warm_start'):
+        solve_tip_ik(other, (0.05, 0.02), warm_start=first)
+
+
 def test_heading_target_is_met():
     """Truth: round trip with orientation; (x, y, heading) of FK is reachable by construction."""
     x, y, heading = ARM.solve([35e3, -20e3], tuple(LOAD)).tip

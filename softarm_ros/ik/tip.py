@@ -43,7 +43,9 @@ class IkResult:
     pressures: (S,) signed pressures [Pa], the best found (within the bounds even on failure);
     tip: (x [m], y [m], heading [rad]) the model reaches with them; error: remaining tip
     position error [m]; heading_error [rad] (0 if no heading was asked); success: the target
-    was reached within tolerance; iterations: forward solves used; reason: why it stopped.
+    was reached within tolerance; iterations: forward solves used; reason: why it stopped;
+    angles: (N,) element angles [rad] of the arm at ``pressures`` (pass the whole result as
+    the next ``warm_start`` to also reuse the shape).
     """
 
     pressures: np.ndarray
@@ -53,6 +55,7 @@ class IkResult:
     success: bool
     iterations: int
     reason: str
+    angles: np.ndarray = None
 
 
 def _finite_vector(value, name: str, length: int | None = None) -> np.ndarray:
@@ -77,7 +80,8 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
     arm: the model; target: (x, y) [m] in the base frame; tip_force: dead load (Fx, Fy) [N]
     in the base frame included in the model (gravity compensation; (0, 0) ignores it);
     max_pressure: bound on |p| [Pa], scalar or one per segment; warm_start: (S,) pressures
-    [Pa] to start from (e.g. the previous goal's solution), clipped into the bounds;
+    [Pa] to start from (e.g. the previous goal's solution), clipped into the bounds, or the
+    previous :class:`IkResult` itself (then its arm shape seeds the first forward solve too);
     heading: optional desired tip heading [rad], weighted as an arm length of error per rad;
     tolerance [m] / heading_tolerance [rad]: what counts as reached.
 
@@ -101,6 +105,12 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
     starts = []
+    warm_angles = None
+    if isinstance(warm_start, IkResult):
+        warm_angles, warm_start = warm_start.angles, warm_start.pressures
+        if warm_angles is not None and np.shape(warm_angles) != (arm.n_elements,):
+            raise ValueError('warm_start: this IkResult comes from an arm with a different '
+                             'number of elements')
     if warm_start is not None:
         starts.append(np.clip(_finite_vector(warm_start, 'warm_start', s) / bound, -1.0, 1.0))
     starts += [np.full(s, c) for c in _COLD_STARTS]
@@ -120,6 +130,8 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
             if previous is not None:  # first-order predictor of the shape (IFT sensitivity)
                 guess = previous.shape.angles + previous.angle_jacobian @ (
                     pressures - previous_pressures[0])
+            elif count[0] == 1 and warm_angles is not None:
+                guess = warm_angles  # the shape of the previous solution
             tj = arm.tip_jacobian(pressures, force, initial_angles=guess)
             cache.clear()
             if tj.shape.success:
@@ -177,7 +189,7 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
                   + (f' and {herr:.3g} rad' if want_heading else ''))
     return IkResult(pressures=u * bound, tip=tuple(float(v) for v in tj.tip), error=err,
                     heading_error=herr, success=bool(reached), iterations=count[0],
-                    reason=reason)
+                    reason=reason, angles=tj.shape.angles)
 
 
 def _wrap(angle: float) -> float:
