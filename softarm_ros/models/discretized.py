@@ -280,12 +280,6 @@ def _arc_c(a):
     return np.where(a == 0.0, 0.0, 2.0 * np.sin(0.5 * safe) ** 2 / safe)
 
 
-def _sinc(a):
-    """sin(a)/a, exact 1 at a = 0 (sin(x)/x is accurate for every tiny nonzero x)."""
-    safe = np.where(a == 0.0, 1e-300, a)
-    return np.sin(safe) / safe
-
-
 def _rotate(angle, x, y):
     """Rotate the vectors (x, y) by ``angle`` [rad]; returns (x', y')."""
     c, s = np.cos(angle), np.sin(angle)
@@ -339,6 +333,14 @@ class PlanarArm:
             raise ValueError('interface_lengths must be finite and >= 0')
         if not interfaces:
             interfaces = (0.0,) * (len(segments) - 1)
+        for name, low, high in (('paper_tolerance', 0.0, math.inf),
+                                ('paper_relaxation', 0.0, 1.0), ('tolerance', 0.0, math.inf)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and low < value <= high):
+                raise ValueError(f'PlanarArm.{name} must be in ({low}, {high}], got {value!r}')
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+            raise ValueError(f'PlanarArm.max_iterations must be an integer >= 1, '
+                             f'got {self.max_iterations!r}')
         object.__setattr__(self, 'segments', segments)
         object.__setattr__(self, 'interface_lengths', interfaces)
         lengths, stiff, seg_of, flex = [], [], [], []
