@@ -80,9 +80,13 @@ def bench_solve_many(quick):
     durations = time_calls(lambda: arm.solve_many(batch, load), 3 if quick else 15, warmup=1)
     shapes = arm.solve_many(batch, load)
     rate = 1000 / float(np.median(durations))
+    unloaded = time_calls(lambda: arm.solve_many(batch, (0.0, 0.0)), 3 if quick else 15,
+                          warmup=1)
     return [_row('solve_many, batch 1000, two segments, 0.294 N load', durations,
                  target='>= 20000 solves/s',
-                 result=f'{rate:,.0f} solves/s (all converged: {bool(shapes.success.all())})')]
+                 result=f'{rate:,.0f} solves/s (all converged: {bool(shapes.success.all())})'),
+            _row('solve_many, batch 1000, two segments, no load (closed-form arcs)', unloaded,
+                 target='', result=f'{1000 / float(np.median(unloaded)):,.0f} solves/s')]
 
 
 def bench_ik(quick):
