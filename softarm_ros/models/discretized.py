@@ -732,25 +732,26 @@ class PlanarArm:
         eq_act = eq if everyone else _take(eq, act)
         final = eq  # a state covering every row, valid while no row has moved since
         ends = eq['ends']  # backbone of every row, updated as rows move
+        moving = np.ones(act.size, dtype=bool)  # rows of the active set still iterated
         for _ in range(self.max_iterations):
             if act.size == 0:
                 break
             if everyone:
                 f_act, m_act, base_norm = fc, m_p, norm
-                iterations += 1
             else:
                 f_act, m_act, base_norm = fc[act], m_p[act], norm[act]
-                iterations[act] += 1
+            iterations[act[moving]] += 1
             self._jacobian_parts(eq_act, f_act)
             delta = self._newton_step(eq_act, eq_act['rho'] * stiffness)
+            delta[~moving] = 0.0
             start = eq_act['theta']
             trial = self._equilibrium(start - delta, m_act, f_act)
             trial_norm = np.abs(trial['rho']).max(axis=1)
             improved = trial_norm < base_norm
-            if not improved.all():  # backtracking where the residual did not decrease
+            if not improved[moving].all():  # backtracking where the residual did not decrease
                 step = np.ones(act.size)
                 for _ in range(30):
-                    worse = ~(trial_norm < base_norm) & (step > 1e-6)
+                    worse = moving & ~(trial_norm < base_norm) & (step > 1e-6)
                     if not worse.any():
                         break
                     step = np.where(worse, 0.5 * step, step)
@@ -763,15 +764,17 @@ class PlanarArm:
             else:
                 theta[act], norm[act], ends[act] = trial['theta'], trial_norm, trial['ends']
                 final = None
-            # rows that converged leave; rows that cannot improve are left to continuation
-            keep = improved & (trial_norm > tol)
-            if not keep.any():
+            # rows that converged stop; rows that cannot improve are left to continuation.
+            # The active set is compacted (a copy of the state) only once it has shrunk enough
+            # to pay for the copy; until then finished rows just take zero steps.
+            moving = moving & improved & (trial_norm > tol)
+            if not moving.any():
                 break
-            if keep.all():
-                eq_act = trial
-            else:
-                eq_act = _take(trial, np.flatnonzero(keep))
-                act = act[keep]
+            eq_act = trial
+            if moving.sum() < 0.6 * moving.size:
+                eq_act = _take(trial, np.flatnonzero(moving))
+                act = act[moving]
+                moving = np.ones(act.size, dtype=bool)
                 everyone = False
         if final is None:  # only what the shapes need; _solve_exact completes it if asked
             full = theta if self._layout['all_flex'] else self._full_angles(theta)
