@@ -702,6 +702,33 @@ class PlanarArm:
         q = -q0 / q1
         return d0 + q[:, None] * d1
 
+    def _newton_one(self, theta, m_p, fc, picard):
+        """:meth:`_newton` for a single row, without the bookkeeping of active sets."""
+        stiffness, tol = self._layout['flex_stiffness'], self.tolerance
+        eq = self._equilibrium(np.array(theta, dtype=float), m_p, fc)
+        norm = float(np.abs(eq['rho']).max())
+        if picard and norm > tol:
+            trial = self._equilibrium(eq['theta'] - eq['rho'], m_p, fc)
+            trial_norm = float(np.abs(trial['rho']).max())
+            if trial_norm < norm:
+                eq, norm = trial, trial_norm
+        iterations = 0
+        while norm > tol and iterations < self.max_iterations:
+            iterations += 1
+            self._jacobian_parts(eq, fc)
+            delta = self._newton_step(eq, eq['rho'] * stiffness)
+            step = 1.0
+            trial = self._equilibrium(eq['theta'] - delta, m_p, fc)
+            trial_norm = float(np.abs(trial['rho']).max())
+            while not trial_norm < norm and step > 1e-6:  # backtracking
+                step *= 0.5
+                trial = self._equilibrium(eq['theta'] - step * delta, m_p, fc)
+                trial_norm = float(np.abs(trial['rho']).max())
+            if not trial_norm < norm:
+                break  # stalled: left to the continuation
+            eq, norm = trial, trial_norm
+        return eq['theta'], eq, np.array([norm]), np.array([iterations])
+
     def _newton(self, theta, m_p, fc, picard=False):
         """Damped Newton from ``theta`` (B, n); returns (theta, state, norm (B,), iterations).
 
@@ -710,6 +737,8 @@ class PlanarArm:
         no Jacobian) where it lowers the residual, which saves about one Newton iteration
         from the pure-moment start under a moderate load.
         """
+        if theta.shape[0] == 1:
+            return self._newton_one(theta, m_p, fc, picard)
         stiffness, tol = self._layout['flex_stiffness'], self.tolerance
         batch = theta.shape[0]
         iterations = np.zeros(batch, dtype=int)
