@@ -82,9 +82,15 @@ def bench_solve_many(quick):
     rate = 1000 / float(np.median(durations))
     unloaded = time_calls(lambda: arm.solve_many(batch, (0.0, 0.0)), 3 if quick else 15,
                           warmup=1)
+    subset = batch[:100 if quick else 1000]
+    looped = time_calls(lambda: [arm.solve(p, load) for p in subset], 1 if quick else 3,
+                        warmup=0) * (1000 / len(subset))
+    gain = float(np.median(looped) / np.median(durations))
     return [_row('solve_many, batch 1000, two segments, 0.294 N load', durations,
                  target='>= 20000 solves/s',
                  result=f'{rate:,.0f} solves/s (all converged: {bool(shapes.success.all())})'),
+            _row('baseline: the same 1000 solves one by one (solve in a loop)', looped,
+                 target='', result=f'solve_many {gain:.1f}x faster'),
             _row('solve_many, batch 1000, two segments, no load (closed-form arcs)', unloaded,
                  target='', result=f'{1000 / float(np.median(unloaded)):,.0f} solves/s')]
 
