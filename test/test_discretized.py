@@ -325,3 +325,20 @@ def test_newton_jacobian_matches_finite_differences(pressures):
     batch = {key: np.repeat(value, 16, axis=0) for key, value in eq.items()}
     np.testing.assert_allclose(arm._newton_step(batch, rhs), np.linalg.solve(jac, rhs.T).T,
                                rtol=1e-9, atol=1e-12)
+
+
+def test_heavy_load_converges_by_continuation():
+    """Truth: the equilibrium reached by applying the load slowly (20 steps, each started
+    from the previous shape) - the solver must find the same one directly, also in a batch
+    where damped Newton alone stalls (0.5 N on an arm bent by high pressures)."""
+    arm = PlanarArm.from_yaml('two_segment_arm')
+    pressures = np.array([[38878.6, 51225.3], [61706.5, 59674.4], [26204.0, 53621.0]])
+    direct = arm.solve_many(pressures, (0.0, -0.5))
+    assert direct.success.all()
+    for k, p in enumerate(pressures):
+        angles = None
+        for load in np.linspace(0.0, 0.5, 21)[1:]:
+            shape = arm.solve(p, (0.0, -load), initial_angles=angles)
+            angles = shape.angles
+        assert shape.success
+        np.testing.assert_allclose(direct.tip[k], shape.tip, atol=1e-9)
