@@ -332,7 +332,7 @@ def test_heavy_load_converges_by_continuation():
     from the previous shape) - the solver must find the same one directly, also in a batch
     where damped Newton alone stalls (0.5 N on an arm bent by high pressures)."""
     arm = PlanarArm.from_yaml('two_segment_arm')
-    pressures = np.array([[38878.6, 51225.3], [61706.5, 59674.4], [26204.0, 53621.0]])
+    pressures = np.array([[55716.0, -4959.0], [48393.0, 40008.0], [56974.0, -16208.0]])
     direct = arm.solve_many(pressures, (0.0, -0.5))
     assert direct.success.all()
     for k, p in enumerate(pressures):
