@@ -14,8 +14,10 @@ Two solvers:
 * ``method='exact'``: static equilibrium of the discretized beam. For every arc ``k``,
   ``E I theta_k / l_k = M_p,k + ((r_tip - c_k) x F)_z`` where ``M_p,k`` is the pressure moment
   of eq. 3, ``c_k`` the midpoint of arc ``k`` on the deformed backbone and ``F`` the dead tip
-  load in the base frame. Solved by Newton's method with the analytic Jacobian (batched over
-  pressure vectors), with a backtracking line search.
+  load in the base frame. Solved by Newton's method with the analytic (semiseparable)
+  Jacobian, batched over pressure vectors, with a backtracking line search; rows where it
+  stalls are solved again by continuation in the load. ``tip_jacobian`` gives d tip / d p by
+  the implicit function theorem.
 * ``method='paper'``: Algorithm 1 (normal-force moments by eqs. 1-2, tangential moment arm by
   the reversed kinematics) inside the global-to-tip force conversion loop of Algorithm 2.
 
