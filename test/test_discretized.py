@@ -342,3 +342,23 @@ def test_heavy_load_converges_by_continuation():
             angles = shape.angles
         assert shape.success
         np.testing.assert_allclose(direct.tip[k], shape.tip, atol=1e-9)
+
+
+def test_algorithm1_tangential_arm_reading():
+    """Reading of Algorithm 1 (docs/models.md, paper 000): the tangential moment uses the
+    tentative base position xo_t (Sec. II-B step 2: "calculate the segment base position ...
+    using this angle"). Truth: a force along the tip tangent of a curved arc has a lever about
+    its base, so it bends the arc further (as the exact equilibrium does); with the listing's
+    literal xo a one-arc segment hardly responds at all."""
+    seg = Segment(LENGTH, E, I, W, chamber_area=AREA, subsegments=1)
+    p = pressure_for_angle(math.pi / 2)
+    force = (0.0, 0.05)  # along the tangent of the 90 degree tip
+    turn = {}
+    for reading in ('tentative', 'previous'):
+        arm = PlanarArm([seg], paper_moment_arm=reading)
+        shape = arm.solve([p], force, method='paper')
+        assert shape.success
+        turn[reading] = shape.tip[2] - math.pi / 2
+    turn['exact'] = PlanarArm([seg]).solve([p], force).tip[2] - math.pi / 2
+    assert turn['exact'] > 0 and turn['tentative'] > 0
+    assert abs(turn['previous']) < 0.1 * turn['tentative']

@@ -312,7 +312,9 @@ class PlanarArm:
     between consecutive segments (default: none, i.e. 0); paper_tolerance [rad] and
     paper_relaxation: Algorithm 2's tip-angle tolerance (0.01 in the paper) and gain ``Alpha``;
     tolerance [rad]: Newton's convergence bound on the equilibrium residual (angle units);
-    max_iterations: for Newton and for Algorithm 2.
+    max_iterations: for Newton and for Algorithm 2; paper_moment_arm: Algorithm 1's
+    tangential moment arm, 'tentative' (xo_t, the reading used, docs/models.md) or
+    'previous' (the listing's literal xo).
     """
 
     segments: tuple
@@ -321,6 +323,7 @@ class PlanarArm:
     paper_relaxation: float = 0.5
     tolerance: float = 1e-10
     max_iterations: int = 60
+    paper_moment_arm: str = 'tentative'
     _layout: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -340,6 +343,9 @@ class PlanarArm:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and low < value <= high):
                 raise ValueError(f'PlanarArm.{name} must be in ({low}, {high}], got {value!r}')
+        if self.paper_moment_arm not in ('tentative', 'previous'):
+            raise ValueError(f'PlanarArm.paper_moment_arm must be "tentative" or "previous", '
+                             f'got {self.paper_moment_arm!r}')
         if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
             raise ValueError(f'PlanarArm.max_iterations must be an integer >= 1, '
                              f'got {self.max_iterations!r}')
@@ -386,7 +392,8 @@ class PlanarArm:
         if not isinstance(d, Mapping):
             raise ValueError(f'arm section must be a mapping, got {type(d).__name__}')
         known = {'segments', 'interface_lengths', 'interface_length', 'paper_tolerance',
-                 'paper_relaxation', 'tolerance', 'max_iterations'} | OPERATING_KEYS
+                 'paper_relaxation', 'tolerance', 'max_iterations',
+                 'paper_moment_arm'} | OPERATING_KEYS
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f'arm: unknown keys {unknown}; known: {sorted(known)}')
@@ -401,7 +408,7 @@ class PlanarArm:
         else:
             interfaces = ()
         options = {k: d[k] for k in ('paper_tolerance', 'paper_relaxation', 'tolerance',
-                                     'max_iterations') if k in d}
+                                     'max_iterations', 'paper_moment_arm') if k in d}
         return cls(segments=segments, interface_lengths=interfaces, **options)
 
     @classmethod
@@ -888,6 +895,7 @@ class PlanarArm:
         lay = self._layout
         length, stiffness, flex = lay['length'], lay['stiffness'], lay['flex']
         batch, n_el = m_p_full.shape
+        tentative = self.paper_moment_arm == 'tentative'
         theta = np.zeros((batch, n_el))
         m_n = np.zeros(batch)
         u = np.zeros(batch)
@@ -906,8 +914,9 @@ class PlanarArm:
             # reversed kinematics: this arc's base relative to its end, rotated into the tip
             # frame by the bending between here and the tip (tentative position xo_t)
             du, dv = _rotate(-t_sum, -l_k * _arc_s(th), l_k * _arc_c(th))
-            v_t = v + dv
-            # tangential moment with the tentative arm: paper's "-Ft*xo" read as "-Ft*xo_t"
+            # tangential moment with the tentative arm: the listing's "-Ft*xo" read as
+            # "-Ft*xo_t" (paper_moment_arm='tentative'); 'previous' keeps the literal xo
+            v_t = v + dv if tentative else v
             m_total = m_total + force_t * v_t
             th = m_total / stiffness[k]
             du, dv = _rotate(-t_sum, -l_k * _arc_s(th), l_k * _arc_c(th))
