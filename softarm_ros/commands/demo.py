@@ -7,6 +7,7 @@ reaches every target. The logic lives in :mod:`softarm_ros.arm_demo`.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from softarm_ros.commands._common import add_config, add_json, print_json, print_table
@@ -37,7 +38,12 @@ def run(args) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         plot_path = out / 'arm_model_demo.png'
-        plot_arm_demo(result, plot_path)
+        try:
+            plot_arm_demo(result, plot_path)
+        except ImportError:
+            print('softarm: matplotlib is not installed (pip extra "plot"); no plot',
+                  file=sys.stderr)
+            plot_path = None
     fk = result.fk
     load_text = f'({load[0]:g}, {load[1]:g}) N'
     if args.json:
