@@ -532,9 +532,10 @@ class PlanarArm:
             return self._solve_paper(p, f)
         raise ValueError(f'method must be "exact" or "paper", got {method!r}')
 
-    def _full_angles(self, theta: np.ndarray) -> np.ndarray:
+    def _full_angles(self, theta: np.ndarray, straight: float = 0.0) -> np.ndarray:
+        """(B, n) arc angles -> (B, E) element angles, ``straight`` on the rigid links."""
         lay = self._layout
-        full = np.zeros((theta.shape[0], lay['length'].size))
+        full = np.full((theta.shape[0], lay['length'].size), straight)
         full[:, lay['flex_index']] = theta
         return full
 
@@ -559,14 +560,15 @@ class PlanarArm:
         """
         lay = self._layout
         length = lay['length']
-        full = theta if lay['all_flex'] else self._full_angles(theta)
-        # Shift every angle by 1e-300 away from 0: identical to full for |a| > 1e-284, and a
-        # straight element (a = 0, e.g. a rigid link) becomes one turned by 1e-300 rad, so
-        # sin(x)/x needs no special case (sin(x) == x exactly for such x).
-        shifted = full + np.copysign(1e-300, full)
+        # Straight elements (rigid links, unloaded unpressurised arcs, |a| < 1e-200) get the
+        # angle 1e-300: a turn of 1e-300 rad changes nothing, and sin(x)/x then needs no
+        # special case (sin(x) == x exactly for such x). 'full' below carries this shift.
+        tiny = np.abs(theta) < 1e-200
+        theta_s = np.where(tiny, 1e-300, theta) if tiny.any() else theta
+        shifted = theta_s if lay['all_flex'] else self._full_angles(theta_s, 1e-300)
         quarter = 0.25 * shifted
         sin_q = np.sin(quarter)
-        w4 = np.empty(full.shape, dtype=complex)  # e^{i a/4}; its powers give every rotation
+        w4 = np.empty(shifted.shape, dtype=complex)  # e^{i a/4}; its powers give each rotation
         if np.abs(quarter).max() < 1.5:  # |a/4| < pi/2: cos from sin (cheaper than np.cos)
             w4.real, w4.imag = np.sqrt(1.0 - sin_q * sin_q), sin_q
         else:
@@ -592,7 +594,7 @@ class PlanarArm:
         if not lay['all_flex']:
             load_moment = load_moment[:, lay['flex_index']]
         moment = m_p + load_moment
-        return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': full,
+        return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': shifted,
                 'w1': w1, 'w2': w2, 'base': base, 'inv': inv, 'half': half, 'second': second,
                 'ends': ends, 'lever': lever}
 
@@ -853,7 +855,8 @@ class PlanarArm:
             full = theta if lay['all_flex'] else self._full_angles(theta)
             eq = {'theta': theta, 'full': full, 'ends': ends}
         success = np.isfinite(norm) & (norm <= self.tolerance)
-        full, ends = eq['full'], eq['ends']
+        ends = eq['ends']
+        full = theta.copy() if lay['all_flex'] else self._full_angles(theta)
         points = np.zeros((batch, full.shape[1] + 1, 2))
         points[:, 1:, 0], points[:, 1:, 1] = ends.real, ends.imag
         tip = np.empty((batch, 3))
