@@ -685,16 +685,7 @@ class PlanarArm:
         """
         batch, n = rhs.shape
         if batch < _STRUCTURED_MIN_BATCH:
-            jac = cls._dense_jacobian(eq)
-            if batch == 1:
-                _, _, x, info = _dgesv(jac[0], rhs[0])
-                return x[None, :] if info == 0 else np.zeros_like(rhs)
-            out = np.empty_like(rhs)
-            for b in range(batch):
-                _, _, out[b], info = _dgesv(jac[b], rhs[b])
-                if info != 0:  # singular: no step (the line search keeps theta)
-                    out[b] = 0.0
-            return out
+            return cls._dense_step(eq, rhs)
         lower, upper, diag = eq['lower'], eq['upper'], eq['diag']
         pivot = diag - upper
         d0 = np.empty((batch, n))
@@ -711,7 +702,25 @@ class PlanarArm:
             q0, q1 = q0 - b * dk0, q1 - b * dk1
             p0, p1 = p0 + dk0, p1 + dk1
         q = -q0 / q1
-        return d0 + q[:, None] * d1
+        delta = d0 + q[:, None] * d1
+        bad = ~np.isfinite(delta).all(axis=1)
+        if bad.any():  # the sweep does not pivot: fall back to LAPACK for those rows
+            delta[bad] = cls._dense_step(_take(eq, np.flatnonzero(bad)), rhs[bad])
+        return delta
+
+    @classmethod
+    def _dense_step(cls, eq, rhs):
+        """Solve J delta = rhs row by row with LAPACK (partial pivoting); zero if singular."""
+        jac = cls._dense_jacobian(eq)
+        if rhs.shape[0] == 1:
+            _, _, x, info = _dgesv(jac[0], rhs[0])
+            return x[None, :] if info == 0 else np.zeros_like(rhs)
+        out = np.empty_like(rhs)
+        for b in range(rhs.shape[0]):
+            _, _, out[b], info = _dgesv(jac[b], rhs[b])
+            if info != 0:  # singular: no step (the line search keeps theta)
+                out[b] = 0.0
+        return out
 
     def _newton_one(self, theta, m_p, fc, picard):
         """:meth:`_newton` for a single row, without the bookkeeping of active sets."""
