@@ -844,15 +844,17 @@ class PlanarArm:
         lay = self._layout
         idx = lay['flex_index']
         batch = p.shape[0]
-        fc = (f[:, :1] + 1j * f[:, 1:]) * np.ones((batch, 1))  # (B, 1) complex force
+        fc = f[:, :1] + 1j * f[:, 1:]  # (B, 1) complex force
+        if fc.shape[0] != batch:
+            fc = np.repeat(fc, batch, axis=0)
         stiffness = lay['flex_stiffness']
         m_p = self._flex_moments(p)
         theta = m_p / stiffness if theta0 is None else theta0
         theta, eq, norm, iterations = self._newton(theta, m_p, fc, picard=theta0 is None)
         for steps in (8, 32):
-            failed = np.flatnonzero(~(norm <= self.tolerance))
-            if failed.size == 0:
+            if (norm <= self.tolerance).all():
                 break
+            failed = np.flatnonzero(~(norm <= self.tolerance))
             sub_theta = m_p[failed] / stiffness
             for fraction in np.arange(1, steps + 1) / steps:
                 sub_theta, sub_eq, sub_norm, sub_it = self._newton(
