@@ -25,12 +25,14 @@
  *   RXZ <cycle>                           a 0x00 byte (COBS frame delimiter) went to the UART
  *   RESET <cycle> <mcusr>                 the MCU restarted at address 0 (watchdog, jump)
  *   TIME <cycle> <wall_s>                 every 100 ms simulated: for lag measurement
+ *   MARK <cycle> <tag>                    answer to the MARK command: "now" in simulated time
  *   EXIT <state> <cycle>                  the core stopped (done / crashed)
  * Lines not starting with these tags are simavr's own chatter: ignore them.
  *
  * Input (stdin, one command a line):
  *   ADC <channel> <millivolts>            pin a channel to a fixed voltage
  *   PLANT <channel>                       return a channel to the chamber model
+ *   MARK <tag>                            print a MARK line with the current cycle
  *   QUIT                                  stop
  */
 #define _GNU_SOURCE
@@ -189,6 +191,8 @@ static void handle_command(char *line)
 		adc_fixed_mv[ch] = mv < 0 ? 0 : mv;
 	else if (sscanf(line, "PLANT %d", &ch) == 1 && ch >= 0 && ch < ADC_CHANNELS)
 		adc_fixed_mv[ch] = -1;
+	else if (!strncmp(line, "MARK ", 5))
+		printf("MARK %llu %s\n", (unsigned long long)avr->cycle, line + 5), fflush(stdout);
 	else if (!strncmp(line, "QUIT", 4))
 		stop = 1;
 	else
@@ -377,6 +381,7 @@ int main(int argc, char **argv)
 	printf("EXIT %d %llu\n", state, (unsigned long long)avr->cycle);
 	fflush(stdout);
 	unlink(link);
-	uart_pty_stop(&pty);
+	/* Not uart_pty_stop(): it stops its thread with SIGINT, which our handler catches, and
+	 * then may wait for it forever. Exiting the process closes the pty and ends the thread. */
 	return state == cpu_Crashed ? 1 : 0;
 }
