@@ -48,3 +48,10 @@ flash-mega: mega
 
 clean:
 	rm -rf $(BUILD)
+
+# Test build: the same firmware with the test-only TestFault message (-DTEST_COMMANDS) compiled
+# in, into $(BUILD)/test/{uno,mega}; the firmware-in-the-loop tests (firmware/sim) run it.
+# Never flash it on a lab's board.
+.PHONY: test-build
+test-build:
+	$(MAKE) BUILD=$(BUILD)/test CFLAGS_EXTRA='$(CFLAGS_EXTRA) -DTEST_COMMANDS' all

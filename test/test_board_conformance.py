@@ -1,0 +1,129 @@
+"""One conformance suite, two boards: the Python simulated Arduino and the firmware under simavr.
+
+Issue 8: the firmware we ask labs to flash is held to the same protocol, PWM, sensor, watchdog
+and fault tests as issue 7's simulated board (test/boards.py has the two adapters). Every test
+runs for ``python``, ``uno-simavr`` (ATmega328P) and ``mega-simavr`` (ATmega2560). On the
+simavr boards PWM and latencies come from the valve-pin edges the harness records on the
+firmware's CPU clock; on the Python board from its applied state and events. Every wait has a
+timeout.
+"""
+
+import numpy as np
+import pytest
+
+from boards import board, firmware_build, wait_until  # noqa: F401  (fixtures by import)
+from softarm_ros.hardware import protocol as p
+from test_sim_arduino import Host
+
+pytestmark = [pytest.mark.hardware, pytest.mark.firmware]
+
+PWM_REL_TOL = 0.02  # acceptance: frequency within 2 % of configured, duty within 2 % of command
+VENT_BOUND = 0.25  # s, acceptance: vent within 250 ms of the last valid frame
+DUTIES = (0.25, 0.5, 0.1, 0.75)
+LIMITS = (200e3,) * 4  # Pa: over-pressure venting out of the way of the PWM and watchdog tests
+
+
+@pytest.fixture
+def host(board):  # noqa: F811
+    h = Host(board.link)
+    yield h
+    h.close()
+
+
+def configure(target, host, pwm_frequency=30.0):
+    """Send a Config (PWM frequency, chamber limits LIMITS) and wait until it is applied."""
+    host.send(p.Config(pwm_frequency=pwm_frequency, max_pressure=LIMITS))
+    applied = host.wait_for(p.ConfigReport, timeout=3.0)
+    assert applied.pwm_frequency == pwm_frequency and applied.max_pressure == LIMITS
+    target.pwm_frequency = pwm_frequency
+
+
+def test_hello_handshake(board, host):  # noqa: F811
+    host.send(p.HelloRequest())
+    hello = host.wait_for(p.Hello, timeout=3.0)
+    assert hello.protocol_version == p.PROTOCOL_VERSION
+    assert (hello.n_valves, hello.n_sensors, hello.n_encoders) == (4, 4, 1)
+    assert hello.pwm_frequency == 30.0 and hello.watchdog_ms == 200
+    assert hello.name == board.name
+    assert hello.firmware_version == (1, 0, 0)
+
+
+@pytest.mark.parametrize('pwm_frequency', [30.0, 10.0])
+def test_valve_duties_applied(board, host, pwm_frequency):  # noqa: F811
+    """PWM frequency within 2 % of the configured one and duty within 2 % of the command."""
+    configure(board, host, pwm_frequency)
+    host.keep_alive(0.2, lambda: p.ValveCommand(duties=DUTIES))
+    start = board.now()
+    host.keep_alive(1.2, lambda: p.ValveCommand(duties=DUTIES))
+    for valve, duty in enumerate(DUTIES):
+        frequency, measured = board.pwm(valve, start)
+        np.testing.assert_allclose(frequency, pwm_frequency, rtol=PWM_REL_TOL)
+        np.testing.assert_allclose(measured, duty, rtol=PWM_REL_TOL)
+    reports = [m for m in host.received if isinstance(m, p.SensorReport)]
+    assert reports[-1].flags & p.FLAG_CONFIGURED and not reports[-1].flags & p.FLAG_WATCHDOG
+
+
+def test_sensor_values_reported(board, host):  # noqa: F811
+    """Reported pressures against each board's plant truth (board.expected_pressure):
+    PneumaticPlant.steady_pressure for the Python board, d * P_supply for the harness's
+    first-order chambers; a venting chamber reads about zero."""
+    duties = (0.3, 0.0, 0.6, 0.0)
+    host.keep_alive(2.5, lambda: p.ValveCommand(duties=duties))
+    reports = [m for m in host.received if isinstance(m, p.SensorReport)][-60:]
+    assert len(reports) == 60
+    measured = np.mean([r.pressures for r in reports], axis=0)
+    np.testing.assert_allclose(measured, board.expected_pressure(duties),
+                               atol=board.pressure_atol)
+    assert measured[1] < 1e3 and measured[3] < 1e3
+    times = [r.board_time_us for r in reports]
+    assert all(np.diff(times) > 0)  # the board clock runs forward
+
+
+def test_vents_within_bound_of_last_valid_frame(board, host):  # noqa: F811
+    configure(board, host)
+    host.keep_alive(0.5, lambda: p.ValveCommand(duties=(0.8,) * 4))
+    assert not board.venting()
+    assert wait_until(board.venting, timeout=2.0)
+    latency = board.vent_latency()
+    assert 0.2 <= latency <= VENT_BOUND
+    fault = host.wait_for(p.Fault, where=lambda f: f.code == p.FAULT_WATCHDOG)
+    assert 200 <= fault.value <= 250  # ms of silence the board counted
+    report = host.wait_for(p.SensorReport, where=lambda r: r.flags & p.FLAG_WATCHDOG)
+    assert report.flags & p.FLAG_WATCHDOG
+
+
+def test_corrupted_frames_dropped_and_counted(board, host):  # noqa: F811
+    host.send(p.Heartbeat())
+    n_bad = 5
+    for k in range(n_bad):
+        wire = bytearray(p.encode(p.ValveCommand(duties=(0.9,) * 4), seq=1 + k))
+        wire[3] ^= 0x10  # one bit flipped inside a duty: CRC-16 detects every single-bit error
+        assert 0 not in wire[:-1]
+        host.serial.write(bytes(wire))
+    host.seq = 1 + n_bad
+    host.send(p.Heartbeat())
+    report = host.wait_for(p.SensorReport, timeout=3.0, where=lambda r: r.ack_seq == 1 + n_bad)
+    assert report.rx_errors == n_bad
+    assert report.rx_gaps == n_bad  # seq 1..5 never arrived intact
+    host.keep_alive(0.2)
+    assert board.venting()  # no corrupted command was applied
+
+
+def test_hung_loop_reset_by_avr_watchdog(board, host):  # noqa: F811
+    """TestFault(mode=2) hangs the main loop: the AVR watchdog resets the board, the valves
+    vent, the board says HELLO with the watchdog reset cause, and it does not reset again."""
+    configure(board, host)
+    host.send(p.TestFault(mode=1))
+    assert host.wait_for(p.Fault, timeout=3.0).code == p.FAULT_TEST
+    host.keep_alive(0.3, lambda: p.ValveCommand(duties=(0.5,) * 4))
+    assert not board.venting()
+    host.send(p.TestFault(mode=2))
+    hello = host.wait_for(p.Hello, timeout=3.0)
+    assert hello.reset_cause & 0x08
+    assert host.wait_for(p.Fault).code == p.FAULT_HW_WATCHDOG_RESET
+    assert wait_until(board.venting, timeout=1.0)
+    host.keep_alive(1.0)  # four AVR watchdog periods: a reset loop would show here
+    assert board.watchdog_resets() == 1
+    assert board.venting()  # commands were lost with the reset; nothing re-energised
+    host.send(p.HelloRequest())
+    assert host.wait_for(p.Hello, timeout=3.0).name == board.name
