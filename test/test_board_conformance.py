@@ -127,3 +127,55 @@ def test_hung_loop_reset_by_avr_watchdog(board, host):  # noqa: F811
     assert board.venting()  # commands were lost with the reset; nothing re-energised
     host.send(p.HelloRequest())
     assert host.wait_for(p.Hello, timeout=3.0).name == board.name
+
+
+@pytest.mark.ros
+def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
+    """serial_bridge_node (real rclpy, issue 7) completes HELLO with the board, publishes its
+    pressures, forwards valve_command (PWM measured on the board) and vents when closed."""
+    rclpy = pytest.importorskip('rclpy')
+    import threading
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from test_serial_bridge import Probe
+
+    from softarm_ros.nodes.serial_bridge_node import SerialBridgeNode, autostart
+
+    duties = (0.2, 0.4, 0.1, 0.3)
+    rclpy.init()
+    bridge = SerialBridgeNode(parameter_overrides=[Parameter('port', value=board.link)])
+    probe = Probe()
+    executor = SingleThreadedExecutor()
+    executor.add_node(bridge)
+    executor.add_node(probe.node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        assert autostart(bridge)
+        assert wait_until(lambda: len(probe.pressure) >= 20, 10.0)
+        assert len(probe.pressure[-1][1]) == 4
+        assert wait_until(lambda: probe.last_diag() and probe.last_diag()[3].get(
+            'state') == 'connected', 5.0)
+        values = probe.last_diag()[3]
+        assert values['board'] == board.name and values['protocol'] == '1'
+        probe.stream([duties])
+        assert wait_until(lambda: not board.venting(), 5.0)
+        start = board.now()
+        time.sleep(1.0)  # 30 PWM periods under the bridge's commands
+        for valve, duty in enumerate(duties):
+            frequency, measured = board.pwm(valve, start)
+            np.testing.assert_allclose(frequency, 30.0, rtol=PWM_REL_TOL)
+            np.testing.assert_allclose(measured, duty, rtol=PWM_REL_TOL)
+        probe.stop_stream()
+        bridge.close()  # vents, then closes the port
+        assert wait_until(board.venting, 2.0)
+    finally:
+        probe.stop_stream()
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(2.0)
+        bridge.close()
+        bridge.destroy_node()
+        probe.node.destroy_node()
+        rclpy.try_shutdown()
