@@ -153,17 +153,20 @@ class SimavrBoard:
         s, chamber time constant (fill and vent).
     harness : path, optional
         The built ``simavr_board``; built on demand if omitted.
+    pins : sequence of str, optional
+        Valve pins as ``<port><bit>`` (default: the firmware's, firmware/src/board.h).
     """
 
     def __init__(self, elf: str | Path, link: str, mcu: str = 'atmega328p', valves: int = 4,
                  supply_pressure: float = SUPPLY_PRESSURE, tau: float = CHAMBER_TAU,
-                 cpu_hz: int = CPU_HZ, harness: str | Path | None = None) -> None:
+                 cpu_hz: int = CPU_HZ, harness: str | Path | None = None,
+                 pins: Sequence[str] | None = None) -> None:
         if mcu not in VALVE_PINS:
             raise ValueError(f'mcu must be one of {sorted(VALVE_PINS)}, got {mcu!r}')
         if not 1 <= valves <= len(VALVE_PINS[mcu]):
             raise ValueError(f'valves must be 1..8, got {valves}')
         self.elf, self.link, self.mcu, self.cpu_hz = Path(elf), str(link), mcu, int(cpu_hz)
-        self.valve_pins = VALVE_PINS[mcu][:valves]
+        self.valve_pins = tuple(pins) if pins else VALVE_PINS[mcu][:valves]
         self.supply_pressure, self.tau = float(supply_pressure), float(tau)
         self.harness = Path(harness) if harness else None
         self.name = BOARD_NAMES[mcu]

@@ -1,0 +1,165 @@
+"""The simavr harness (firmware/sim) checked on its own self-test AVR program, and the PWM
+analysis on synthetic edges.
+
+firmware/sim/selftest.c has a known behaviour (UART echo, a 30 Hz / 25 % software PWM on PB5
+from a 3 kHz timer, an ADC read on request, a deliberate hang under a 120 ms watchdog), so the
+harness's pty, pin record, ADC feed, watchdog emulation and real-time throttle are tested
+against independent truths before the valve firmware runs under it. The simavr tests skip
+only where the tools are missing (CI installs them).
+"""
+
+import math
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import serial
+
+from softarm_ros.hardware import simavr
+
+pytestmark = pytest.mark.firmware
+
+SELFTEST_TICK_CYCLES = 16_000_000 // 3000  # OCR1A + 1 = 5333 cycles per PWM step
+SELFTEST_PERIOD_CYCLES = 100 * SELFTEST_TICK_CYCLES  # 100 steps: 30.0019 Hz
+
+
+# --- measure_pwm: pure ------------------------------------------------------------------------
+
+
+def square_wave(period, high, n, phase=0, start_level=0):
+    """Edges of ``n`` periods of a square wave: rises at phase + k period, falls ``high``
+    cycles later; a (0, start_level) entry first, as the harness reports at start."""
+    edges = [(0, start_level)]
+    for k in range(n):
+        rise = phase + k * period
+        edges += [(rise, 1), (rise + high, 0)]
+    return edges
+
+
+@pytest.mark.parametrize('period,high', [(533_333, 133_333), (1_600_000, 1_200_000),
+                                         (160_000, 1_600)])
+def test_measure_pwm_square_wave(period, high):
+    """Truth: a square wave of period T and high time H has f = f_cpu / T and duty H / T."""
+    edges = square_wave(period, high, n=20, phase=1234)
+    m = simavr.measure_pwm(edges, 0, 25 * period)
+    np.testing.assert_allclose(m.frequency, simavr.CPU_HZ / period, rtol=1e-12)
+    np.testing.assert_allclose(m.duty, high / period, rtol=1e-12)
+    assert m.periods == 19
+
+
+def test_measure_pwm_window_uses_whole_periods_only():
+    """A window cutting periods at both ends gives the same figures (only r_0..r_n count)."""
+    edges = square_wave(100_000, 30_000, n=50)
+    m = simavr.measure_pwm(edges, 1_250_000, 3_470_000)
+    np.testing.assert_allclose([m.frequency, m.duty], [160.0, 0.3], rtol=1e-12)
+
+
+@pytest.mark.parametrize('level', [0, 1])
+def test_measure_pwm_constant_pin(level):
+    m = simavr.measure_pwm([(0, level)], 100, 200)
+    assert math.isnan(m.frequency) and m.duty == level and m.periods == 0
+
+
+def test_measure_pwm_rejects_empty_window():
+    with pytest.raises(ValueError, match='empty window'):
+        simavr.measure_pwm([(0, 0)], 10, 10)
+
+
+# --- the harness on the self-test program ---------------------------------------------------
+
+
+@pytest.fixture(scope='module')
+def selftest(tmp_path_factory):
+    missing = simavr.missing_tools()
+    if missing:
+        pytest.skip(f'simavr tools missing (CI installs them): {missing}')
+    build = tmp_path_factory.mktemp('harness')
+    subprocess.run(['make', '-C', str(simavr.HARNESS_DIR), f'BUILD={build}', 'all'],
+                   check=True, capture_output=True, timeout=300)
+    return build
+
+
+@pytest.fixture(params=['atmega328p', 'atmega2560'])
+def avr(request, selftest, tmp_path):
+    link = str(tmp_path / 'tty')
+    board = simavr.SimavrBoard(selftest / f'selftest-{request.param}.elf', link,
+                               mcu=request.param, harness=selftest / 'simavr_board',
+                               pins=('B5',))  # the self-test's PWM pin
+    board.start()
+    port = serial.Serial(link, 115200, timeout=0.5)
+    time.sleep(0.05)
+    port.reset_input_buffer()  # the boot line (its first byte may be gone before we opened)
+    yield board, port
+    port.close()
+    board.stop()
+
+
+def test_uart_echo(avr):
+    board, port = avr
+    port.write(b'0123456789\n')
+    assert port.read_until(b'0123456789\n').endswith(b'0123456789\n')
+
+
+def test_pwm_pin_recorded_exactly(avr):
+    """Truth: Timer1 CTC with OCR1A = 5332 fires every 5333 cycles; 100 steps of which 25
+    are high give a period of 533,300 cycles and a duty of exactly 0.25."""
+    board, _ = avr
+    time.sleep(0.5)
+    m = board.pwm(0, SELFTEST_PERIOD_CYCLES, board.mark())
+    assert m.periods >= 10
+    np.testing.assert_allclose(m.frequency, simavr.CPU_HZ / SELFTEST_PERIOD_CYCLES, rtol=1e-4)
+    np.testing.assert_allclose(m.duty, 0.25, rtol=1e-4)
+
+
+def test_pinned_adc_voltage(avr):
+    """Truth: a 10-bit ADC on a 5 V reference reads V / 5 V * 1023 counts (to 1 count)."""
+    board, port = avr
+    for volts in (0.5, 2.5, 4.0):
+        board.set_sensor_voltage(0, volts)
+        time.sleep(0.05)
+        port.reset_input_buffer()
+        port.write(b'a')
+        line = port.read_until(b'\n')
+        counts = int(line.split(b'=')[1])
+        assert abs(counts - volts / 5.0 * 1023) <= 1.0, line
+
+
+def test_chamber_model_feeds_the_adc(avr):
+    """Truth: the harness chamber settles to the period mean d * P_supply (d = 0.25 here)."""
+    board, port = avr
+    time.sleep(1.2)  # 8 time constants
+    readings = []
+    for _ in range(20):
+        port.write(b'a')
+        readings.append(int(port.read_until(b'\n').split(b'=')[1]))
+        time.sleep(0.011)
+    pressure = np.mean(readings) / 1023 * simavr.PRESSURE_FULL_SCALE
+    np.testing.assert_allclose(pressure, board.expected_pressure(0.25), atol=3e3)
+
+
+def test_watchdog_reset_and_recovery(avr):
+    """A hang under a 120 ms watchdog (WDTO_120MS = 16384 cycles of the 128 kHz oscillator,
+    128 ms) resets the MCU with WDRF set; the program clears it at boot and runs on."""
+    board, port = avr
+    port.write(b'h')
+    hung = board.mark()
+    assert port.read_until(b'BOOT 8\n').endswith(b'BOOT 8\n')
+    assert len(board.resets) == 1
+    cycle, mcusr = board.resets[0]
+    assert mcusr & 0x08
+    np.testing.assert_allclose(board.seconds(cycle - hung), 0.128, atol=0.01)
+    time.sleep(0.5)
+    port.write(b'ok\n')
+    assert port.read_until(b'ok\n').endswith(b'ok\n')
+    assert len(board.resets) == 1
+
+
+def test_runs_in_real_time(avr):
+    """The throttle keeps firmware time within a few ms of wall time (generous: loaded CI)."""
+    board, _ = avr
+    wall0, cycle0 = time.monotonic(), board.mark()
+    time.sleep(1.0)
+    wall1, cycle1 = time.monotonic(), board.mark()
+    ratio = board.seconds(cycle1 - cycle0) / (wall1 - wall0)
+    assert 0.5 < ratio < 1.05, ratio
