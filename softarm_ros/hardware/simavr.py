@@ -318,17 +318,33 @@ class SimavrBoard:
         return since
 
     def vent_bound(self, period: float) -> tuple[int, int]:
-        """``(last_frame_cycle, vent_cycle_bound)`` for a board that went silent-vented.
+        """``(last_frame_cycle, vent_cycle_bound)`` for a board that went silent and vented.
 
-        The vent happened after every valve's last falling edge and before the rising edge
-        the PWM would have made next (``period`` [s] after its last rising edge), since none
-        came: the bound returned is that next-rise cycle, the latest the vent can have been.
-        The last frame is the last 0x00 delimiter handed to the UART before the vent.
+        Every valve vents at the same instant, which lies between its last falling edge and
+        the rising edge its PWM would have made next (``period`` [s] after its last rising
+        edge), since none came. If the valve's last high phase was cut short (more than two
+        firmware ticks, 200 µs, below the median of its earlier ones) that falling edge *is*
+        the vent. The bound returned is the earliest of these per-valve upper bounds, so the
+        vent happened at or before it. The last frame is the last 0x00 delimiter handed to the
+        UART before that bound.
         """
-        rises = [c for v in range(len(self.valve_pins)) for c, level in self.edges(v) if level]
-        if not rises:
+        cut_short = 2 * self.cpu_hz // 10_000  # two ticks of the firmware's 10 kHz PWM clock
+        bounds = []
+        for v in range(len(self.valve_pins)):
+            edges = self.edges(v)
+            rises = [c for c, level in edges if level]
+            if not rises:
+                continue
+            highs = [fall - rise for (rise, up), (fall, _) in zip(edges, edges[1:], strict=False)
+                     if up]
+            bound = rises[-1] + int(round(period * self.cpu_hz))
+            if len(highs) >= 3 and edges[-1][1] == 0:
+                if highs[-1] < sorted(highs[:-1])[len(highs[:-1]) // 2] - cut_short:
+                    bound = edges[-1][0]
+            bounds.append(bound)
+        if not bounds:
             raise ValueError('no valve was ever energised')
-        bound = max(rises) + int(round(period * self.cpu_hz))
+        bound = min(bounds)
         with self._lock:
             frames = [c for c in self.frame_ends if c <= bound]
         if not frames:
