@@ -179,3 +179,26 @@ def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
         bridge.destroy_node()
         probe.node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_cli_sim_firmware(firmware_build, tmp_path):  # noqa: F811
+    """``softarm sim firmware`` runs the Uno build under simavr until --duration ends
+    (``firmware_build`` only skips this where the tools are missing)."""
+    import subprocess
+    import sys
+
+    link = tmp_path / 'cli-tty'
+    proc = subprocess.Popen([sys.executable, '-m', 'softarm_ros.cli', 'sim', 'firmware',
+                             '--board', 'uno', '--link', str(link), '--duration', '6'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert wait_until(link.exists, 60.0)
+        host = Host(str(link))
+        host.send(p.HelloRequest())
+        assert host.wait_for(p.Hello, timeout=3.0).name == 'softarm-uno'
+        host.close()
+    finally:
+        out, err = proc.communicate(timeout=90)
+    assert proc.returncode == 0, err
+    assert 'softarm-uno' in err
+    assert not link.exists()

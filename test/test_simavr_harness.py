@@ -55,6 +55,18 @@ def test_measure_pwm_window_uses_whole_periods_only():
     np.testing.assert_allclose([m.frequency, m.duty], [160.0, 0.3], rtol=1e-12)
 
 
+def test_measure_pwm_median_ignores_a_disturbed_period():
+    """One period cut short (a vent and a new command mid-period) leaves the figures of the
+    generator: 20 periods of 100,000 cycles at 30 % with one extra rise in period 7."""
+    edges = square_wave(100_000, 30_000, n=20)
+    edges.insert(17, (740_000, 1))  # after the fall at 730,000: an early rise ...
+    edges.insert(18, (745_000, 0))  # ... and fall, before the regular rise at 800,000
+    assert edges == sorted(edges)
+    m = simavr.measure_pwm(edges, 0, 2_000_000)
+    np.testing.assert_allclose([m.frequency, m.duty], [160.0, 0.3], rtol=1e-12)
+    assert m.periods == 20
+
+
 @pytest.mark.parametrize('level', [0, 1])
 def test_measure_pwm_constant_pin(level):
     m = simavr.measure_pwm([(0, level)], 100, 200)

@@ -74,6 +74,7 @@ static const port_regs_t ports_2560[] = {
 #define MCUSR_ADDR 0x54 /* MCUSR: same data address on both MCUs */
 
 #define MAX_CHAMBERS 8
+#define MAX_LAG_S 0.02 /* s of simulated time we may run behind the wall clock and catch up */
 #define ADC_CHANNELS 8 /* simavr 1.6 keeps 8 ADC input values (ADC0..ADC7) */
 
 typedef struct {
@@ -365,6 +366,12 @@ int main(int argc, char **argv)
 		poll_stdin();
 		double sim_s = (double)avr->cycle / freq / speed;
 		double ahead = sim_s - (wall_now() - wall0);
+		if (ahead < -MAX_LAG_S) {
+			/* the host stalled us: drop the lag beyond MAX_LAG_S rather than race to catch
+			 * up, which would run firmware time faster than wall time for a while */
+			wall0 += -ahead - MAX_LAG_S;
+			ahead = -MAX_LAG_S;
+		}
 		if (ahead > 0.0005) {
 			struct timespec ts = {(time_t)ahead, (long)((ahead - (time_t)ahead) * 1e9)};
 			nanosleep(&ts, NULL);

@@ -19,6 +19,7 @@ import ctypes.util
 import math
 import os
 import shutil
+import statistics
 import subprocess
 import threading
 import time
@@ -100,19 +101,23 @@ def measure_pwm(edges: Sequence[tuple[int, int]], start: int, end: int,
                 cpu_hz: float = CPU_HZ) -> PwmMeasurement:
     """PWM frequency and duty of a pin from its edges ``[(cycle, level), ...]`` (sorted).
 
-    Uses the rising edges r_0 < ... < r_n inside [start, end]: frequency = n f_cpu /
-    (r_n - r_0) and duty = high cycles in [r_0, r_n) / (r_n - r_0), i.e. whole periods only.
-    With fewer than two rising edges the pin is not switching: frequency is NaN and duty is
-    the fraction of [start, end] it spent high (0 or 1 for a constant pin).
+    Uses the rising edges r_0 < ... < r_n inside [start, end], i.e. whole periods only:
+    frequency = f_cpu / median(r_k+1 - r_k) and duty = median of each period's high cycles
+    over its length. The median keeps the figures those of the PWM generator when a few
+    periods are disturbed (a command or a vent arriving mid-period, a host stall tripping the
+    watchdog) — those are tested separately. With fewer than two rising edges the pin is not
+    switching: frequency is NaN and duty is the fraction of [start, end] it spent high (0 or 1
+    for a constant pin).
     """
     if end <= start:
         raise ValueError(f'empty window: start {start} >= end {end}')
     rises = [c for c, level in edges if level and start <= c <= end]
     if len(rises) < 2:
         return PwmMeasurement(math.nan, _high_fraction(edges, start, end), 0)
-    first, last = rises[0], rises[-1]
-    return PwmMeasurement((len(rises) - 1) * cpu_hz / (last - first),
-                          _high_fraction(edges, first, last), len(rises) - 1)
+    periods = [b - a for a, b in zip(rises, rises[1:], strict=False)]
+    duties = [_high_fraction(edges, a, b) for a, b in zip(rises, rises[1:], strict=False)]
+    return PwmMeasurement(cpu_hz / statistics.median(periods), statistics.median(duties),
+                          len(periods))
 
 
 def _high_fraction(edges: Sequence[tuple[int, int]], start: int, end: int) -> float:
