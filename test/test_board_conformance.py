@@ -134,6 +134,7 @@ def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
     """serial_bridge_node (real rclpy, issue 7) completes HELLO with the board, publishes its
     pressures, forwards valve_command (PWM measured on the board) and vents when closed."""
     rclpy = pytest.importorskip('rclpy')
+    import os
     import threading
     import time
 
@@ -144,9 +145,12 @@ def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
     from softarm_ros.nodes.serial_bridge_node import SerialBridgeNode, autostart
 
     duties = (0.2, 0.4, 0.1, 0.3)
+    # a namespace of our own: no other test's publisher of valve_command can reach our bridge
+    namespace = f'/conformance_{os.getpid()}_{board.kind}'
     rclpy.init()
-    bridge = SerialBridgeNode(parameter_overrides=[Parameter('port', value=board.link)])
-    probe = Probe()
+    bridge = SerialBridgeNode(namespace=namespace,
+                              parameter_overrides=[Parameter('port', value=board.link)])
+    probe = Probe(namespace=namespace)
     executor = SingleThreadedExecutor()
     executor.add_node(bridge)
     executor.add_node(probe.node)
@@ -156,9 +160,11 @@ def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
         assert autostart(bridge)
         assert wait_until(lambda: len(probe.pressure) >= 20, 10.0)
         assert len(probe.pressure[-1][1]) == 4
-        assert wait_until(lambda: probe.last_diag() and probe.last_diag()[3].get(
-            'state') == 'connected', 5.0)
-        values = probe.last_diag()[3]
+        def ours():  # /diagnostics is global: keep our bridge's statuses (by port)
+            return [d for d in probe.diagnostics if d[3].get('port') == board.link]
+
+        assert wait_until(lambda: ours() and ours()[-1][3].get('state') == 'connected', 5.0)
+        values = ours()[-1][3]
         assert values['board'] == board.name and values['protocol'] == '1'
         probe.stream([duties])
         assert wait_until(lambda: not board.venting(), 5.0)
