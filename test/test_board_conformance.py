@@ -94,17 +94,18 @@ def test_vents_within_bound_of_last_valid_frame(board, host):  # noqa: F811
 
 def test_corrupted_frames_dropped_and_counted(board, host):  # noqa: F811
     host.send(p.Heartbeat())
-    n_bad = 5
+    first_bad, n_bad = host.seq, 5
     for k in range(n_bad):
-        wire = bytearray(p.encode(p.ValveCommand(duties=(0.9,) * 4), seq=1 + k))
+        wire = bytearray(p.encode(p.ValveCommand(duties=(0.9,) * 4), seq=first_bad + k))
         wire[3] ^= 0x10  # one bit flipped inside a duty: CRC-16 detects every single-bit error
         assert 0 not in wire[:-1]
         host.serial.write(bytes(wire))
-    host.seq = 1 + n_bad
+    host.seq = first_bad + n_bad
     host.send(p.Heartbeat())
-    report = host.wait_for(p.SensorReport, timeout=3.0, where=lambda r: r.ack_seq == 1 + n_bad)
+    last = host.seq - 1
+    report = host.wait_for(p.SensorReport, timeout=3.0, where=lambda r: r.ack_seq == last)
     assert report.rx_errors == n_bad
-    assert report.rx_gaps == n_bad  # seq 1..5 never arrived intact
+    assert report.rx_gaps == n_bad  # their sequence numbers never arrived intact
     host.keep_alive(0.2)
     assert board.venting()  # no corrupted command was applied
 
