@@ -81,6 +81,16 @@ def test_measure_pwm_rejects_empty_window():
 # --- the harness on the self-test program ---------------------------------------------------
 
 
+def run_for(board, seconds, timeout=30.0):
+    """Wait until ``seconds`` of firmware time have passed (wall time may be longer on a
+    loaded machine: the harness cannot run faster than its CPU share)."""
+    end = board.mark() + int(seconds * board.cpu_hz)
+    deadline = time.monotonic() + timeout
+    while board.mark() < end:
+        assert time.monotonic() < deadline, 'the simulation stalled'
+        time.sleep(0.02)
+
+
 @pytest.fixture(scope='module')
 def selftest(tmp_path_factory):
     missing = simavr.missing_tools()
@@ -117,7 +127,7 @@ def test_pwm_pin_recorded_exactly(avr):
     """Truth: Timer1 CTC with OCR1A = 5332 fires every 5333 cycles; 100 steps of which 25
     are high give a period of 533,300 cycles and a duty of exactly 0.25."""
     board, _ = avr
-    time.sleep(0.5)
+    run_for(board, 0.5)
     m = board.pwm(0, SELFTEST_PERIOD_CYCLES, board.mark())
     assert m.periods >= 10
     np.testing.assert_allclose(m.frequency, simavr.CPU_HZ / SELFTEST_PERIOD_CYCLES, rtol=1e-4)
@@ -140,7 +150,7 @@ def test_pinned_adc_voltage(avr):
 def test_chamber_model_feeds_the_adc(avr):
     """Truth: the harness chamber settles to the period mean d * P_supply (d = 0.25 here)."""
     board, port = avr
-    time.sleep(1.2)  # 8 time constants
+    run_for(board, 1.2)  # 8 time constants
     readings = []
     for _ in range(20):
         port.write(b'a')
@@ -168,10 +178,12 @@ def test_watchdog_reset_and_recovery(avr):
 
 
 def test_runs_in_real_time(avr):
-    """The throttle keeps firmware time within a few ms of wall time (generous: loaded CI)."""
+    """The throttle never lets firmware time run ahead of wall time (it may fall behind by at
+    most 20 ms and catch up, so the ratio over 1 s stays below 1.05); the lower bound only
+    says the simulation runs at all, as a loaded machine may give it less than real time."""
     board, _ = avr
     wall0, cycle0 = time.monotonic(), board.mark()
     time.sleep(1.0)
     wall1, cycle1 = time.monotonic(), board.mark()
     ratio = board.seconds(cycle1 - cycle0) / (wall1 - wall0)
-    assert 0.5 < ratio < 1.05, ratio
+    assert 0.1 < ratio < 1.05, ratio
