@@ -3,6 +3,10 @@
 * ``harness`` rows: simulated clock rate of firmware/sim/simavr_board running the firmware
   unthrottled (``--speed 1000``) for 2 s wall time, against the 16 MHz real-time baseline
   (ratio > 1: headroom for the real-time throttle on this machine).
+* ``conformance`` rows (firmware under simavr, on its cycle counter): worst PWM frequency and
+  duty errors over four valves at 30 Hz and 10 Hz; host-watchdog vent after the last frame
+  delimiter (lower and upper bound, five trials); hung loop -> AVR watchdog reset time and the
+  resets counted in the 2 s after (1 = no reset loop).
 * ``round trip`` rows: a host (pyserial + protocol decoder) sends a Heartbeat and waits for
   the first SensorReport acknowledging it, on the Python simulated board (baseline) and the
   firmware under simavr. Both model a 115200 baud UART, so the floor is the two frames' wire
@@ -16,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import sys
+
 import numpy as np
 import serial
 
@@ -23,6 +29,8 @@ from softarm_ros.hardware import protocol as p
 from softarm_ros.hardware import simavr
 from softarm_ros.hardware.board import HardwareParams
 from softarm_ros.hardware.sim_arduino import SimArduino
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # issue 7's Host
 
 NAME = 'firmware_sim'
 TITLE = 'Firmware in the loop: simavr speed, command -> report round trip per board'
@@ -49,6 +57,56 @@ def _round_trips(link: str, n: int) -> np.ndarray:
         return np.asarray(times)
     finally:
         port.close()
+
+
+def _conformance(board: simavr.SimavrBoard, trials: int) -> list[dict]:
+    from test_sim_arduino import Host  # issue 7's minimal host (test/ is on sys.path)
+
+    rows = []
+    host = Host(board.link)
+    try:
+        duties = (0.25, 0.5, 0.1, 0.75)
+        for frequency in (30.0, 10.0):
+            host.send(p.Config(pwm_frequency=frequency, max_pressure=(200e3,) * 4))
+            host.wait_for(p.ConfigReport)
+            host.keep_alive(0.2, lambda: p.ValveCommand(duties=duties))
+            start = board.mark()
+            host.keep_alive(2.0, lambda: p.ValveCommand(duties=duties))
+            end = board.mark()
+            pwm = [board.pwm(v, start, end) for v in range(4)]
+            rows.append({'case': f'conformance {board.mcu} pwm {frequency:g} Hz',
+                         'freq_rel_err': max(abs(m.frequency / frequency - 1) for m in pwm),
+                         'duty_rel_err': max(abs(m.duty / d - 1)
+                                             for m, d in zip(pwm, duties, strict=True))})
+        host.send(p.Config(pwm_frequency=30.0, max_pressure=(200e3,) * 4))
+        host.wait_for(p.ConfigReport)
+        lower, upper = [], []
+        for _ in range(trials):
+            host.keep_alive(0.4, lambda: p.ValveCommand(duties=(0.8,) * 4))
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                since = board.venting_since()
+                if since is not None and board.seconds(board.mark() - since) > 0.05:
+                    break
+                time.sleep(0.005)
+            last, bound = board.vent_bound(1 / 30.0)
+            lower.append(board.seconds(board.venting_since() - last))
+            upper.append(board.seconds(bound - last))
+            host.wait_for(p.Fault, where=lambda f: f.code == p.FAULT_WATCHDOG)
+        rows.append({'case': f'conformance {board.mcu} vent after last frame',
+                     'min_s': min(lower), 'max_bound_s': max(upper), 'n': trials})
+        host.keep_alive(0.3, lambda: p.ValveCommand(duties=(0.5,) * 4))
+        frames = len(board.frame_ends)
+        host.send(p.TestFault(mode=2))
+        host.wait_for(p.Hello, timeout=3.0)
+        host.keep_alive(2.0)
+        reset_cycle, _ = board.resets[-1]
+        rows.append({'case': f'conformance {board.mcu} hung loop -> watchdog reset',
+                     'reset_after_s': board.seconds(reset_cycle - board.frame_ends[frames]),
+                     'resets': len(board.resets)})
+    finally:
+        host.close()
+    return rows
 
 
 def run(quick: bool) -> list[dict]:
@@ -85,6 +143,8 @@ def run(quick: bool) -> list[dict]:
         for mcu, elf in elfs.items():
             with simavr.SimavrBoard(elf, f'{tmp}/fw-{mcu}', mcu=mcu, harness=harness) as board:
                 rt = _round_trips(board.link, n)
+            with simavr.SimavrBoard(elf, f'{tmp}/fc-{mcu}', mcu=mcu, harness=harness) as board:
+                rows += _conformance(board, 3 if quick else 5)
             rows.append({'case': f'round trip firmware {mcu} (simavr)',
                          'median_s': float(np.median(rt)), 'p99_s': float(np.percentile(rt, 99)),
                          'n': len(rt), 'ratio_vs_python': float(np.median(rt) / np.median(base)),

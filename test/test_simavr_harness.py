@@ -48,6 +48,21 @@ def test_measure_pwm_square_wave(period, high):
     assert m.periods == 19
 
 
+def test_measure_pwm_alternating_periods_average_exactly():
+    """Truth: a phase accumulator at 10 kHz making 30 Hz alternates periods of 333 and 334
+    ticks (and high times of 83 and 84 at 25 %); the time average is the exact ratio."""
+    tick = 1600  # cycles of the 10 kHz tick at 16 MHz
+    edges, t = [(0, 0)], 0
+    for k in range(60):
+        period, high = (333, 83) if k % 2 else (334, 84)
+        edges += [(t, 1), (t + high * tick, 0)]
+        t += period * tick
+    edges.append((t, 1))
+    m = simavr.measure_pwm(edges, 0, t)
+    np.testing.assert_allclose(m.frequency, 60 * simavr.CPU_HZ / t, rtol=1e-12)
+    np.testing.assert_allclose(m.duty, (30 * 83 + 30 * 84) / (30 * 333 + 30 * 334), rtol=1e-12)
+
+
 def test_measure_pwm_window_uses_whole_periods_only():
     """A window cutting periods at both ends gives the same figures (only r_0..r_n count)."""
     edges = square_wave(100_000, 30_000, n=50)
@@ -55,16 +70,17 @@ def test_measure_pwm_window_uses_whole_periods_only():
     np.testing.assert_allclose([m.frequency, m.duty], [160.0, 0.3], rtol=1e-12)
 
 
-def test_measure_pwm_median_ignores_a_disturbed_period():
-    """One period cut short (a vent and a new command mid-period) leaves the figures of the
-    generator: 20 periods of 100,000 cycles at 30 % with one extra rise in period 7."""
+def test_measure_pwm_ignores_a_disturbed_period():
+    """A period broken in two (a vent and a new command mid-period) is left out and the
+    figures stay those of the generator: 20 periods of 100,000 cycles at 30 % with an extra
+    rise in period 7 leave 18 regular periods."""
     edges = square_wave(100_000, 30_000, n=20)
     edges.insert(17, (740_000, 1))  # after the fall at 730,000: an early rise ...
     edges.insert(18, (745_000, 0))  # ... and fall, before the regular rise at 800,000
     assert edges == sorted(edges)
     m = simavr.measure_pwm(edges, 0, 2_000_000)
     np.testing.assert_allclose([m.frequency, m.duty], [160.0, 0.3], rtol=1e-12)
-    assert m.periods == 20
+    assert m.periods == 18
 
 
 @pytest.mark.parametrize('level', [0, 1])

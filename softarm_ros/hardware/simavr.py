@@ -97,27 +97,32 @@ class PwmMeasurement:
     periods: int
 
 
+REGULAR_PERIOD = 0.05  # relative deviation from the median period still counted as regular
+
+
 def measure_pwm(edges: Sequence[tuple[int, int]], start: int, end: int,
                 cpu_hz: float = CPU_HZ) -> PwmMeasurement:
     """PWM frequency and duty of a pin from its edges ``[(cycle, level), ...]`` (sorted).
 
-    Uses the rising edges r_0 < ... < r_n inside [start, end], i.e. whole periods only:
-    frequency = f_cpu / median(r_k+1 - r_k) and duty = median of each period's high cycles
-    over its length. The median keeps the figures those of the PWM generator when a few
-    periods are disturbed (a command or a vent arriving mid-period, a host stall tripping the
-    watchdog) — those are tested separately. With fewer than two rising edges the pin is not
-    switching: frequency is NaN and duty is the fraction of [start, end] it spent high (0 or 1
-    for a constant pin).
+    Whole periods only: the rising edges r_0 < ... < r_n inside [start, end] delimit periods
+    T_k = r_k+1 - r_k. Periods within 5 % of the median are regular; over those,
+    frequency = f_cpu * count / sum(T_k) and duty = sum(high_k) / sum(T_k) — time averages,
+    which keep the phase accumulator's alternating 333/334-tick periods exact on average,
+    while a period broken by a vent or a restart mid-period (tested separately) is left out.
+    With fewer than two rising edges the pin is not switching: frequency is NaN and duty is
+    the fraction of [start, end] it spent high (0 or 1 for a constant pin).
     """
     if end <= start:
         raise ValueError(f'empty window: start {start} >= end {end}')
     rises = [c for c, level in edges if level and start <= c <= end]
     if len(rises) < 2:
         return PwmMeasurement(math.nan, _high_fraction(edges, start, end), 0)
-    periods = [b - a for a, b in zip(rises, rises[1:], strict=False)]
-    duties = [_high_fraction(edges, a, b) for a, b in zip(rises, rises[1:], strict=False)]
-    return PwmMeasurement(cpu_hz / statistics.median(periods), statistics.median(duties),
-                          len(periods))
+    spans = list(zip(rises, rises[1:], strict=False))
+    median = statistics.median(b - a for a, b in spans)
+    regular = [(a, b) for a, b in spans if abs((b - a) - median) <= REGULAR_PERIOD * median]
+    total = sum(b - a for a, b in regular)
+    high = sum(_high_fraction(edges, a, b) * (b - a) for a, b in regular)
+    return PwmMeasurement(len(regular) * cpu_hz / total, high / total, len(regular))
 
 
 def _high_fraction(edges: Sequence[tuple[int, int]], start: int, end: int) -> float:
