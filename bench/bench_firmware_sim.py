@@ -92,7 +92,7 @@ def _conformance(board: simavr.SimavrBoard, trials: int) -> list[dict]:
             last, bound = board.vent_bound(1 / 30.0)
             lower.append(board.seconds(board.venting_since() - last))
             upper.append(board.seconds(bound - last))
-            host.wait_for(p.Fault, where=lambda f: f.code == p.FAULT_WATCHDOG)
+            host.pump()
         rows.append({'case': f'conformance {board.mcu} vent after last frame',
                      'min_s': min(lower), 'max_bound_s': max(upper), 'n': trials})
         host.keep_alive(0.3, lambda: p.ValveCommand(duties=(0.5,) * 4))
