@@ -130,6 +130,37 @@ def test_hung_loop_reset_by_avr_watchdog(board, host):  # noqa: F811
     assert host.wait_for(p.Hello, timeout=3.0).name == board.name
 
 
+def test_overpressure_vents_that_chamber_only(board, host):  # noqa: F811
+    """Full duty drives chamber 0 towards the 138 kPa supply, above a 60 kPa limit: it vents
+    (FAULT_OVERPRESSURE, mask bit 0) and stays near the limit, while valve 1 keeps its PWM."""
+    host.send(p.Config(max_pressure=(60e3, 200e3, 200e3, 200e3)))
+    host.wait_for(p.ConfigReport, timeout=3.0)
+    host.keep_alive(0.5, lambda: p.ValveCommand(duties=(1.0, 0.2, 0.0, 0.0)))
+    start = board.now()
+    host.keep_alive(1.0, lambda: p.ValveCommand(duties=(1.0, 0.2, 0.0, 0.0)))
+    faults = [m for m in host.received if isinstance(m, p.Fault)
+              and m.code == p.FAULT_OVERPRESSURE]
+    assert faults and all(f.channel == 0 and f.value > 60e3 for f in faults)
+    reports = [m for m in host.received if isinstance(m, p.SensorReport)][-80:]
+    assert max(r.pressures[0] for r in reports) < 60e3 + 10e3  # vented at the limit
+    assert any(r.overpressure_mask == 1 for r in reports)
+    assert all(r.overpressure_mask & 0b1110 == 0 for r in reports)
+    _, duty = board.pwm(1, start)
+    np.testing.assert_allclose(duty, 0.2, rtol=PWM_REL_TOL)
+
+
+@pytest.mark.parametrize('board', ['uno-simavr', 'mega-simavr'], indirect=True)
+def test_firmware_pressure_scale(board, host):  # noqa: F811
+    """The firmware's ADC scaling (firmware only: the Python board has no ADC pins).
+    Truth: Pa = counts * 206800 / 1023 with counts = V / 5 V * 1023, to one count (202 Pa)."""
+    for volts in (0.5, 1.25, 2.5):
+        board.board.set_sensor_voltage(2, volts)
+        host.keep_alive(0.1)
+        report = host.wait_for(p.SensorReport, timeout=3.0)
+        np.testing.assert_allclose(report.pressures[2], volts / 5.0 * 206800.0, atol=210.0)
+    board.board.release_sensor(2)
+
+
 @pytest.mark.ros
 def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
     """serial_bridge_node (real rclpy, issue 7) completes HELLO with the board, publishes its

@@ -83,6 +83,31 @@ def test_measure_pwm_ignores_a_disturbed_period():
     assert m.periods == 18
 
 
+def _silent_board(edges, frame_ends):
+    """A SimavrBoard that never started, holding recorded edges of one valve (D4)."""
+    board = simavr.SimavrBoard('unused.elf', '/nonexistent/link', valves=1)
+    board._edges['D4'] = list(edges)
+    board.frame_ends = list(frame_ends)
+    return board
+
+
+def test_vent_bound_cut_short_high_phase_is_the_vent():
+    """The last high phase is shorter than the others: its falling edge is the vent itself."""
+    period, high = 100_000, 80_000
+    edges = square_wave(period, high, n=10)[:-1] + [(9 * period + 30_000, 0)]
+    last_frame = 600_000
+    board = _silent_board(edges, [1_000, last_frame])
+    assert board.vent_bound(period / simavr.CPU_HZ) == (last_frame, 9 * period + 30_000)
+
+
+def test_vent_bound_regular_last_phase_bounds_by_the_next_rise():
+    """A regular last high phase: the vent came after it, before the rise due next."""
+    period, high = 100_000, 80_000
+    edges = square_wave(period, high, n=10)
+    board = _silent_board(edges, [5_000, 700_000])
+    assert board.vent_bound(period / simavr.CPU_HZ) == (700_000, 10 * period)
+
+
 @pytest.mark.parametrize('level', [0, 1])
 def test_measure_pwm_constant_pin(level):
     m = simavr.measure_pwm([(0, level)], 100, 200)
