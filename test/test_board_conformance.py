@@ -155,8 +155,12 @@ def test_firmware_pressure_scale(board, host):  # noqa: F811
     Truth: Pa = counts * 206800 / 1023 with counts = V / 5 V * 1023, to one count (202 Pa)."""
     for volts in (0.5, 1.25, 2.5):
         board.board.set_sensor_voltage(2, volts)
-        host.keep_alive(0.1)
-        report = host.wait_for(p.SensorReport, timeout=3.0)
+        board.board.mark()  # stdin is handled in order: the voltage is pinned by now
+        host.keep_alive(0.05)  # a few ADC rounds
+        host.send(p.Heartbeat())
+        seq = host.seq - 1
+        report = host.wait_for(p.SensorReport, timeout=3.0,
+                               where=lambda r, seq=seq: r.ack_seq == seq)
         np.testing.assert_allclose(report.pressures[2], volts / 5.0 * 206800.0, atol=210.0)
     board.board.release_sensor(2)
 

@@ -150,12 +150,22 @@ def avr(request, selftest, tmp_path):
                                mcu=request.param, harness=selftest / 'simavr_board',
                                pins=('B5',))  # the self-test's PWM pin
     board.start()
-    port = serial.Serial(link, 115200, timeout=0.5)
+    port = serial.Serial(link, 115200, timeout=5.0)  # generous: read_until returns at once
     time.sleep(0.05)
     port.reset_input_buffer()  # the boot line (its first byte may be gone before we opened)
     yield board, port
     port.close()
     board.stop()
+
+
+def adc0(port):
+    """Ask the self-test for ADC0 and return the counts (skipping any boot line)."""
+    port.write(b'a')
+    for _ in range(5):
+        line = port.read_until(b'\n')
+        if line.startswith(b'ADC0='):
+            return int(line[5:])
+    raise AssertionError(f'no ADC0 line, last: {line!r}')
 
 
 def test_uart_echo(avr):
@@ -180,12 +190,9 @@ def test_pinned_adc_voltage(avr):
     board, port = avr
     for volts in (0.5, 2.5, 4.0):
         board.set_sensor_voltage(0, volts)
-        time.sleep(0.05)
-        port.reset_input_buffer()
-        port.write(b'a')
-        line = port.read_until(b'\n')
-        counts = int(line.split(b'=')[1])
-        assert abs(counts - volts / 5.0 * 1023) <= 1.0, line
+        board.mark()  # the harness handles stdin in order: the voltage is set by now
+        counts = adc0(port)
+        assert abs(counts - volts / 5.0 * 1023) <= 1.0, (volts, counts)
 
 
 def test_chamber_model_feeds_the_adc(avr):
@@ -194,8 +201,7 @@ def test_chamber_model_feeds_the_adc(avr):
     run_for(board, 1.2)  # 8 time constants
     readings = []
     for _ in range(20):
-        port.write(b'a')
-        readings.append(int(port.read_until(b'\n').split(b'=')[1]))
+        readings.append(adc0(port))
         time.sleep(0.011)
     pressure = np.mean(readings) / 1023 * simavr.PRESSURE_FULL_SCALE
     np.testing.assert_allclose(pressure, board.expected_pressure(0.25), atol=3e3)
