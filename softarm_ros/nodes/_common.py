@@ -1,0 +1,374 @@
+"""Shared plumbing of the softarm nodes: template, parameters, QoS by intent, diagnostics.
+
+Every node in this package is a thin ``rclpy.node.Node`` subclass that wires topics to the pure
+layers below (``models``, ``ik``, ``control``, ``sim``). This module holds what they all need:
+
+* :func:`run_node` -- the Jazzy node template (CONVENTIONS item 4): ``rclpy.init``, construct
+  the node before ``try``, spin, swallow ``KeyboardInterrupt``/``ExternalShutdownException``,
+  destroy the node and ``rclpy.try_shutdown()`` in ``finally``.
+* :class:`Param` and :func:`declare_parameters` -- parameters with descriptors (description,
+  floating-point/integer range, read-only for safety limits), plus a set-parameters callback
+  that validates without side effects and refuses changes to read-only parameters
+  (CONVENTIONS item 5).
+* :data:`SENSOR_QOS`, :data:`COMMAND_QOS`, :data:`LATCHED_QOS` -- QoS by intent (item 6).
+* :class:`Diagnostics` -- one ``diagnostic_msgs/DiagnosticStatus`` per node on ``/diagnostics``.
+
+rclpy is imported at module import: only node modules import this one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+
+DEFAULT_NAMESPACE = '/softarm'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+BASE_FRAME = 'softarm_base'
+
+# QoS by intent (CONVENTIONS item 6).
+SENSOR_QOS = qos_profile_sensor_data  # best effort, keep last 5: a stale reading is worthless
+COMMAND_QOS = QoSProfile(  # every command matters: reliable, a short queue
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(  # model/config info: late joiners get the last value
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+
+NETWORK_DEFAULTS = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42'}
+
+
+def ensure_network_env(environ: dict | None = None) -> dict:
+    """Apply the network rule: discovery on localhost and a domain id, unless already set.
+
+    Returns the mapping it changed (``os.environ`` by default). Must run before ``rclpy.init``.
+    """
+    env = os.environ if environ is None else environ
+    for key, value in NETWORK_DEFAULTS.items():
+        env.setdefault(key, value)
+    return env
+
+
+# --------------------------------------------------------------------------------------------
+# Node template
+# --------------------------------------------------------------------------------------------
+
+def run_node(node_class: Callable[..., Node], args: Sequence[str] | None = None,
+             **node_kwargs: Any) -> int:
+    """Run one node until Ctrl-C or an external shutdown (Jazzy template); return 0.
+
+    The node is constructed before ``try`` so that a constructor error (bad parameter) surfaces
+    as such; on the way out the node is destroyed (its ``destroy_node`` may vent hardware) and
+    the context shut down.
+    """
+    ensure_network_env()
+    rclpy.init(args=args)
+    node = node_class(**node_kwargs)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters with descriptors
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter: default, description (with unit), optional range, read-only.
+
+    ``low``/``high`` give a ``FloatingPointRange`` for floats and an ``IntegerRange`` for ints
+    (both inclusive). ``check`` is an extra validator returning an error string or ``None``.
+    """
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+    check: Callable[[Any], str | None] | None = None
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The ``ParameterDescriptor`` that ``ros2 param describe`` shows."""
+        desc = ParameterDescriptor(description=self.description, read_only=self.read_only)
+        if self.low is not None and self.high is not None:
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                desc.integer_range = [IntegerRange(
+                    from_value=int(self.low), to_value=int(self.high), step=1)]
+            elif isinstance(self.default, float):
+                desc.floating_point_range = [FloatingPointRange(
+                    from_value=float(self.low), to_value=float(self.high), step=0.0)]
+        return desc
+
+    def validate(self, value: Any) -> str | None:
+        """Return why ``value`` is not acceptable, or ``None``. No side effects."""
+        if isinstance(self.default, bool):
+            if not isinstance(value, bool):
+                return f'{self.name} must be a bool'
+        elif isinstance(self.default, (int, float)) and not isinstance(self.default, bool):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f'{self.name} must be a number'
+            if isinstance(value, float) and not math.isfinite(value):
+                return f'{self.name} must be finite, got {value}'
+            if self.low is not None and value < self.low:
+                return f'{self.name}={value} is below {self.low}'
+            if self.high is not None and value > self.high:
+                return f'{self.name}={value} is above {self.high}'
+        if self.check is not None:
+            return self.check(value)
+        return None
+
+
+def _coerce(param: Param, value: Any) -> Any:
+    """Coerce a YAML/profile value to the declared type (int -> float where float declared)."""
+    if isinstance(param.default, float) and isinstance(value, int) and not isinstance(
+            value, bool):
+        return float(value)
+    if isinstance(param.default, list) and isinstance(value, (list, tuple)):
+        if param.default and isinstance(param.default[0], float):
+            return [float(v) for v in value]
+        return list(value)
+    return value
+
+
+def declare_parameters(node: Node, params: Iterable[Param],
+                       overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Declare ``params`` on ``node`` and install a validating set-parameters callback.
+
+    ``overrides`` (e.g. a profile's ``bringup`` entry) replace defaults before declaration and
+    are validated like any other value: an unknown name or a bad value raises ``ValueError``
+    naming it, before anything is declared. Command-line/YAML ``--ros-args -p`` overrides are
+    applied by rclpy as usual and validated here as well.
+
+    The callback refuses read-only parameters outright (rclpy also enforces ``read_only``) and
+    returns the validation error without changing anything. After a successful set, the node's
+    ``on_parameters_changed(dict)`` is called if it defines one (from a post-set callback, so
+    the validation itself stays free of side effects).
+
+    Returns the effective values as a dict.
+    """
+    table = {p.name: p for p in params}
+    overrides = dict(overrides or {})
+    unknown = sorted(set(overrides) - set(table))
+    if unknown:
+        raise ValueError(f'{node.get_name()}: unknown parameter(s) {unknown}; '
+                         f'known: {sorted(table)}')
+    for name, value in overrides.items():
+        problem = table[name].validate(_coerce(table[name], value))
+        if problem:
+            raise ValueError(f'{node.get_name()}: {problem}')
+    values = {}
+    for name, p in table.items():
+        default = _coerce(p, overrides.get(name, p.default))
+        declared = node.declare_parameter(name, default, p.descriptor())
+        value = declared.value
+        problem = p.validate(value)
+        if problem:
+            raise ValueError(f'{node.get_name()}: {problem}')
+        values[name] = value
+
+    def on_set(changes: list[Parameter]) -> SetParametersResult:
+        for change in changes:
+            spec = table.get(change.name)
+            if spec is None:
+                continue  # e.g. use_sim_time: rclpy's own
+            if spec.read_only:
+                return SetParametersResult(
+                    successful=False, reason=f'{change.name} is read-only (a safety limit)')
+            problem = spec.validate(change.value)
+            if problem:
+                return SetParametersResult(successful=False, reason=problem)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    if hasattr(node, 'on_parameters_changed'):
+        def after_set(changes: list[Parameter]) -> None:
+            node.on_parameters_changed(
+                {c.name: c.value for c in changes if c.name in table})
+        node.add_post_set_parameters_callback(after_set)
+    return values
+
+
+def positive(name: str) -> Callable[[Any], str | None]:
+    """A check that a number is > 0 (for ranges that are open at zero)."""
+    def check(value: Any) -> str | None:
+        return None if value > 0 else f'{name} must be > 0, got {value}'
+    return check
+
+
+# --------------------------------------------------------------------------------------------
+# Diagnostics
+# --------------------------------------------------------------------------------------------
+
+class Diagnostics:
+    """Publishes this node's ``DiagnosticStatus`` on ``/diagnostics``.
+
+    ``report(level, message, **values)`` publishes at once (for events such as a rejected
+    goal); ``update`` only records the status, which :meth:`publish` (called from the node's
+    periodic timer) sends. The status name is ``<namespace>/<node name>`` like the ROS
+    diagnostic aggregators expect; ``hardware_id`` names the robot profile.
+    """
+
+    def __init__(self, node: Node, hardware_id: str = '') -> None:
+        self._node = node
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, COMMAND_QOS)
+        ns = node.get_namespace().rstrip('/')
+        self.name = f'{ns}/{node.get_name()}'.lstrip('/')
+        self.hardware_id = hardware_id
+        self.level = OK
+        self.message = 'starting'
+        self.values: dict[str, Any] = {}
+        self.counters: dict[str, int] = {}
+
+    def count(self, key: str, increment: int = 1) -> int:
+        """Increment a named counter (reported with every status); return its new value."""
+        self.counters[key] = self.counters.get(key, 0) + increment
+        return self.counters[key]
+
+    def update(self, level: int, message: str, **values: Any) -> None:
+        """Record the current status (sent at the next :meth:`publish`)."""
+        self.level = level
+        self.message = message
+        self.values.update(values)
+
+    def report(self, level: int, message: str, **values: Any) -> None:
+        """Record and publish now."""
+        self.update(level, message, **values)
+        self.publish()
+
+    def status(self) -> DiagnosticStatus:
+        """The current status as a message."""
+        items = {**self.values, **self.counters}
+        return DiagnosticStatus(
+            level=self.level, name=self.name, message=self.message,
+            hardware_id=self.hardware_id,
+            values=[KeyValue(key=str(k), value=_fmt(v)) for k, v in items.items()])
+
+    def publish(self) -> None:
+        """Publish the current status in a ``DiagnosticArray`` stamped with the node clock."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.status = [self.status()]
+        self._pub.publish(msg)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_fmt(v) for v in value) + ']'
+    return str(value)
+
+
+def key_values(status: DiagnosticStatus) -> dict[str, str]:
+    """A status's key/value pairs as a dict (for tests and tools)."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+# --------------------------------------------------------------------------------------------
+# Base class: profile parameter + declared parameters + diagnostics
+# --------------------------------------------------------------------------------------------
+
+class SoftarmNode(Node):
+    """A node that reads a robot profile and declares its parameters with descriptors.
+
+    ``profile`` (read-only string parameter: a path or a name in ``config/``) is declared first
+    and loaded into :attr:`profile` (``{}`` when empty), so that subclasses can take their
+    defaults and safety limits from it; then the subclass calls :meth:`declare` once.
+    ``overrides`` are parameter values from a bringup profile (validated like any other value).
+    """
+
+    def __init__(self, name: str, *, namespace: str = DEFAULT_NAMESPACE,
+                 overrides: Mapping[str, Any] | None = None, **kwargs: Any) -> None:
+        super().__init__(name, namespace=namespace, **kwargs)
+        self._overrides = dict(overrides or {})
+        profile_name = self._overrides.pop('profile', self.default_profile())
+        declared = self.declare_parameter(
+            'profile', str(profile_name),
+            ParameterDescriptor(description='robot profile: a YAML path or a name in config/',
+                                read_only=True))
+        self.profile_name = declared.value
+        self.profile = self.load_profile(self.profile_name) if self.profile_name else {}
+        self.diagnostics = Diagnostics(self, hardware_id=self.profile_name)
+
+    def default_profile(self) -> str:
+        """The profile used when none is given (subclasses may override)."""
+        return 'two_segment_arm'
+
+    @staticmethod
+    def load_profile(name: str) -> dict:
+        """Load a profile (deferred import keeps this module light)."""
+        from softarm_ros.profile import load_profile
+
+        return load_profile(name)
+
+    def declare(self, params: Iterable[Param]) -> dict[str, Any]:
+        """Declare this node's parameters (see :func:`declare_parameters`)."""
+        return declare_parameters(self, params, self._overrides)
+
+    def section(self, name: str, default: Mapping[str, Any] | None = None) -> dict:
+        """A section of the profile, or ``default`` (if given) when the profile lacks it."""
+        from softarm_ros.profile import section
+
+        if default is not None and name not in self.profile:
+            return dict(default)
+        return section(self.profile, name)
+
+
+def float_list(name: str, length: int | None = None) -> Callable[[Any], str | None]:
+    """A check that a parameter is a list of finite floats (of ``length`` items, if given)."""
+    def check(value: Any) -> str | None:
+        values = list(value)
+        if length is not None and len(values) != length:
+            return f'{name} must have {length} values, got {len(values)}'
+        if not all(isinstance(v, float) and math.isfinite(v) for v in values):
+            return f'{name} must be finite numbers'
+        return None
+    return check
+
+
+# --------------------------------------------------------------------------------------------
+# Message helpers
+# --------------------------------------------------------------------------------------------
+
+def sim_time_msg(seconds: float):
+    """A ``builtin_interfaces/Time`` for ``seconds`` of simulated time."""
+    from builtin_interfaces.msg import Time
+
+    whole = int(math.floor(seconds))
+    return Time(sec=whole, nanosec=int(round((seconds - whole) * 1e9)) % 1_000_000_000)
+
+
+def stamp_seconds(stamp) -> float:
+    """Seconds of a ``builtin_interfaces/Time``."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def yaw_quaternion(angle: float):
+    """A ``geometry_msgs/Quaternion`` for a rotation of ``angle`` rad about +z."""
+    from geometry_msgs.msg import Quaternion
+
+    return Quaternion(x=0.0, y=0.0, z=math.sin(angle / 2.0), w=math.cos(angle / 2.0))

@@ -1,0 +1,139 @@
+"""pressure_controller_node: per-chamber pressure loop, ``pressure_setpoint`` → ``valve_command``.
+
+Event-driven: every measured ``pressure`` message produces one ``valve_command`` (duty 0..1 per
+valve) from :class:`softarm_ros.control.chamber_pi.ChamberPI`, with ``dt = 1 / sensor_rate``
+(the board's sampling period), so the loop runs at the sensor rate in real and in simulated
+time alike. Setpoints are clipped to ``0..max_pressure`` (a read-only safety limit; a clipped
+setpoint is reported in diagnostics); duties never exceed ``max_duty`` (read-only). Before
+the first setpoint, and whenever the measured pressure goes silent for ``sensor_timeout``, every
+valve vents. On shutdown the node publishes an all-vent command.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from std_msgs.msg import Float64MultiArray
+
+from softarm_ros.control.chamber_pi import ChamberPI, ChamberPIParams
+from softarm_ros.nodes._common import (COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN, Param,
+                                       SoftarmNode, run_node)
+from softarm_ros.sim.bench import hardware_limits, pneumatic_params
+
+DIAGNOSTIC_PERIOD = 1.0  # s
+
+
+class PressureControllerNode(SoftarmNode):
+    """Closes the chamber pressure loops."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('pressure_controller_node', **kwargs)
+        limits = hardware_limits(self.profile)
+        chambers = limits.get('chambers') or ['seg1_A', 'seg1_B', 'seg2_A', 'seg2_B']
+        supply = pneumatic_params(self.profile).supply_pressure
+        defaults = ChamberPIParams()
+        self.params = self.declare([
+            Param('n_chambers', len(chambers), 'number of chambers / valves', 1, 64,
+                  read_only=True),
+            Param('kp', defaults.kp, 'proportional gain [duty per Pa]', 0.0, 1e-2),
+            Param('ki', defaults.ki, 'integral gain [duty per Pa·s]', 0.0, 1e-1),
+            Param('supply_pressure', float(supply), 'supply pressure for the feedforward '
+                  'bias [Pa gauge]', 1.0, 1e6),
+            Param('sensor_rate', limits['sensor_rate'], 'rate of the pressure readings [Hz]; '
+                  'the controller period is its inverse', 1.0, 1000.0),
+            Param('sensor_timeout', 0.5, 'no pressure reading for this long vents [s]',
+                  0.01, 60.0),
+            Param('max_pressure', limits['max_pressure'], 'highest setpoint accepted per '
+                  'chamber [Pa gauge] (safety limit)', 0.0, 1e6, read_only=True),
+            Param('max_duty', limits['max_duty'], 'highest duty ever commanded (safety limit)',
+                  0.0, 1.0, read_only=True),
+        ])
+        self.n = self.params['n_chambers']
+        self.controller = ChamberPI(self._pi_params(), self.n)
+        self.setpoint = np.zeros(self.n)
+        self.last_duty = np.zeros(self.n)
+        self._last_reading = time.monotonic()
+        self.command_pub = self.create_publisher(Float64MultiArray, 'valve_command',
+                                                 COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, 'pressure_setpoint', self.on_setpoint,
+                                 COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, 'pressure', self.on_pressure, SENSOR_QOS)
+        self.create_timer(DIAGNOSTIC_PERIOD, self.on_diagnostic_timer)
+        self.diagnostics.update(OK, 'waiting for pressure readings')
+
+    def _pi_params(self) -> ChamberPIParams:
+        p = self.params
+        return ChamberPIParams(kp=p['kp'], ki=p['ki'], supply_pressure=p['supply_pressure'],
+                               max_duty=max(p['max_duty'], 1e-9))
+
+    def on_parameters_changed(self, changes: dict) -> None:
+        """New gains take effect at the next reading; the integrals are kept."""
+        self.params.update(changes)
+        self.controller.params = self._pi_params()
+
+    def on_setpoint(self, msg: Float64MultiArray) -> None:
+        """New per-chamber setpoints [Pa]; wrong length or non-finite is refused."""
+        values = np.asarray(msg.data, dtype=float)
+        if values.shape != (self.n,) or not np.all(np.isfinite(values)):
+            self.diagnostics.count('rejected_setpoints')
+            self.diagnostics.report(WARN, f'pressure_setpoint refused: need {self.n} finite '
+                                    f'values, got {values.tolist()}')
+            return
+        clipped = np.clip(values, 0.0, self.params['max_pressure'])
+        if not np.array_equal(clipped, values):
+            self.diagnostics.count('clipped_setpoints')
+            self.diagnostics.report(WARN, 'pressure_setpoint clipped to 0..max_pressure',
+                                    requested=values.tolist())
+        self.setpoint = clipped
+
+    def on_pressure(self, msg: Float64MultiArray) -> None:
+        """One control step per reading: publish the duties."""
+        values = np.asarray(msg.data, dtype=float)
+        if values.shape != (self.n,) or not np.all(np.isfinite(values)):
+            self.diagnostics.count('bad_readings')
+            self.publish_duty(np.zeros(self.n))
+            return
+        self._last_reading = time.monotonic()
+        duty = self.controller.update(self.setpoint, values, 1.0 / self.params['sensor_rate'])
+        self.publish_duty(duty)
+
+    def publish_duty(self, duty: np.ndarray) -> None:
+        """Publish ``valve_command`` (clipped to 0..max_duty)."""
+        duty = np.clip(duty, 0.0, self.params['max_duty'])
+        self.last_duty = duty
+        self.command_pub.publish(Float64MultiArray(data=[float(v) for v in duty]))
+
+    def on_diagnostic_timer(self) -> None:
+        """Vent if the readings went silent; publish the status."""
+        silent = time.monotonic() - self._last_reading > self.params['sensor_timeout']
+        if silent and np.any(self.last_duty > 0.0):
+            self.controller.reset()
+            self.publish_duty(np.zeros(self.n))
+        level, message = (ERROR, 'no pressure readings: vented') if silent else (OK, 'control')
+        self.diagnostics.update(level, message, setpoint=self.setpoint.tolist(),
+                                duty=self.last_duty.tolist())
+        self.diagnostics.publish()
+
+    def vent(self) -> None:
+        """Publish an all-vent command now (used on shutdown)."""
+        self.setpoint = np.zeros(self.n)
+        self.controller.reset()
+        self.publish_duty(np.zeros(self.n))
+
+    def destroy_node(self) -> None:
+        """Leave the valves venting."""
+        try:
+            self.vent()
+        except Exception:  # noqa: BLE001 - the context may already be shut down
+            pass
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Entry point of ``pressure_controller_node``."""
+    return run_node(PressureControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

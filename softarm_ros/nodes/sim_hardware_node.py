@@ -1,0 +1,193 @@
+"""sim_hardware_node: the simulated bench on the same topics as serial_bridge_node.
+
+Consumes ``valve_command`` (duty 0..1 per valve), integrates the plants of
+:mod:`softarm_ros.sim` in fixed steps of ``1 / rate`` simulated seconds, and publishes
+``pressure`` (measured Pa per chamber) and ``joint_states`` (stamped with simulated time) with
+sensor noise; offers the ``vent`` service. Swapping it for the serial bridge changes nothing
+else (CONVENTIONS item 8). Physics lives in ``softarm_ros.sim``; this node only wires it.
+
+Time: a wall timer of period ``1 / (rate · time_scale)`` advances the simulation by one step,
+so ``time_scale`` > 1 runs faster than real time. With ``lockstep`` the simulation advances only
+once a ``valve_command`` has answered the last ``pressure`` (or after ``lockstep_timeout`` wall
+seconds), which makes closed loops deterministic in simulated time whatever the machine load.
+``/clock`` carries the simulated time; ``sim/tip_truth`` the true tip (simulation only: the
+ground truth a motion-capture system would give).
+
+Safety as in the firmware: a chamber above ``max_pressure`` is vented by forcing its valve to
+the venting state; no valve command for ``watchdog`` wall seconds vents everything.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from softarm_ros.nodes._common import (BASE_FRAME, COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN,
+                                       Param, SoftarmNode, run_node, sim_time_msg,
+                                       yaw_quaternion)
+from softarm_ros.sim.bench import build_bench, hardware_limits
+
+DIAGNOSTIC_PERIOD = 1.0  # s, wall
+
+
+class SimHardwareNode(SoftarmNode):
+    """The simulated valve board, chambers, arm and sensors."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('sim_hardware_node', **kwargs)
+        limits = hardware_limits(self.profile)
+        self.params = self.declare([
+            Param('rate', 30.0, 'simulation step and publication rate [Hz of simulated time]',
+                  1.0, 1000.0, read_only=True),
+            Param('time_scale', 1.0, 'simulated seconds per wall second (> 1: faster than '
+                  'real time)', 0.01, 1000.0),
+            Param('lockstep', False, 'advance only after a valve_command answered the last '
+                  'pressure (deterministic closed loops in simulated time)'),
+            Param('lockstep_timeout', 0.5, 'wall seconds to wait for a valve_command in '
+                  'lockstep before advancing anyway [s]', 0.001, 10.0),
+            Param('seed', 0, 'seed of the chamber spread and the sensor noise', 0, 2**31 - 1,
+                  read_only=True),
+            Param('max_pressure', limits['max_pressure'], 'over-pressure limit per chamber: '
+                  'above it the chamber vents [Pa gauge] (safety limit)', 0.0, 1e6,
+                  read_only=True),
+            Param('watchdog', limits['watchdog'], 'no valve_command for this long vents '
+                  'every valve [s, wall]', 0.01, 60.0, read_only=True),
+        ])
+        self.bench = build_bench(self.profile, seed=self.params['seed'])
+        self.n_valves = self.bench.n_valves
+        self._duty = np.zeros(self.n_valves)
+        self.last_command: list[float] | None = None
+        self._answered = True
+        self._waiting_since = time.monotonic()
+        self._last_command_wall = time.monotonic()
+        self._watchdog_tripped = False
+        self._stepping = False
+
+        self.pressure_pub = self.create_publisher(Float64MultiArray, 'pressure', SENSOR_QOS)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        self.truth_pub = self.create_publisher(PoseStamped, 'sim/tip_truth', SENSOR_QOS)
+        self.clock_pub = self.create_publisher(Clock, '/clock', SENSOR_QOS)
+        self.create_subscription(Float64MultiArray, 'valve_command', self.on_valve_command,
+                                 COMMAND_QOS)
+        self.create_service(Trigger, 'vent', self.on_vent)
+        self._timer = None
+        self._start_timer()
+        self.create_timer(DIAGNOSTIC_PERIOD, self.publish_diagnostics)
+        self.diagnostics.update(OK, 'simulating', valves=self.n_valves,
+                                robot=self.bench.robot)
+
+    # -- parameters ---------------------------------------------------------------------
+    def on_parameters_changed(self, changes: dict) -> None:
+        """Apply a new ``time_scale`` / ``lockstep`` (validated already)."""
+        self.params.update(changes)
+        if 'time_scale' in changes:
+            self._start_timer()
+
+    def _start_timer(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        period = 1.0 / (self.params['rate'] * self.params['time_scale'])
+        self._timer = self.create_timer(period, self.on_step)
+
+    # -- inputs -------------------------------------------------------------------------
+    def on_valve_command(self, msg: Float64MultiArray) -> None:
+        """Apply a duty vector (0..1 per valve); a wrong length or NaN is refused (vents)."""
+        duty = np.asarray(msg.data, dtype=float)
+        if duty.shape != (self.n_valves,):
+            self.diagnostics.count('bad_commands')
+            self.diagnostics.report(WARN, f'valve_command needs {self.n_valves} values, got '
+                                    f'{duty.size}; ignored')
+            return
+        if not np.all(np.isfinite(duty)):
+            self.diagnostics.count('bad_commands')
+            duty = np.zeros(self.n_valves)  # a non-finite command is a fault: vent
+        self._duty = np.clip(duty, 0.0, 1.0)
+        self.last_command = self._duty.tolist()
+        self._last_command_wall = time.monotonic()
+        self._watchdog_tripped = False
+        self._answered = True
+
+    def on_vent(self, request: Trigger.Request, response: Trigger.Response):
+        """``vent`` service: every valve to the venting state now."""
+        self._duty = np.zeros(self.n_valves)
+        self.bench.vent()
+        response.success = True
+        response.message = f'vented {self.n_valves} valves'
+        self.diagnostics.report(WARN, 'vented on request')
+        return response
+
+    # -- simulation step ----------------------------------------------------------------
+    def on_step(self) -> None:
+        """Advance one step (unless waiting in lockstep) and publish the readings."""
+        now = time.monotonic()
+        if self.params['lockstep'] and not self._answered:
+            if now - self._waiting_since < self.params['lockstep_timeout']:
+                return
+            self.diagnostics.count('lockstep_timeouts')
+        if now - self._last_command_wall > self.params['watchdog']:
+            if not self._watchdog_tripped:
+                self.diagnostics.report(ERROR, 'watchdog: no valve_command, venting')
+            self._watchdog_tripped = True
+            self._duty = np.zeros(self.n_valves)
+        duty = self._duty.copy()
+        over = self.bench.true_pressure > self.params['max_pressure']
+        if np.any(over):
+            duty[over] = 0.0  # firmware rule: an over-pressure chamber vents
+            self.diagnostics.count('over_pressure_vents')
+        self.bench.set_duty(duty)
+        reading = self.bench.step(1.0 / self.params['rate'])
+        self.publish_reading(reading)
+        self._answered = False
+        self._waiting_since = time.monotonic()
+
+    def publish_reading(self, reading) -> None:
+        """Publish ``pressure``, ``joint_states``, ``/clock`` and the true tip."""
+        stamp = sim_time_msg(reading.time)
+        self.clock_pub.publish(Clock(clock=stamp))
+        self.pressure_pub.publish(Float64MultiArray(data=[float(v) for v in reading.pressure]))
+        joints = JointState()
+        joints.header.stamp = stamp
+        joints.header.frame_id = BASE_FRAME
+        joints.name = list(reading.joint_names)
+        joints.position = [float(v) for v in reading.joint_positions]
+        self.joint_pub.publish(joints)
+        if reading.tip is not None:
+            truth = PoseStamped()
+            truth.header.stamp = stamp
+            truth.header.frame_id = BASE_FRAME
+            truth.pose.position.x, truth.pose.position.y = reading.tip[0], reading.tip[1]
+            truth.pose.position.z = reading.tip[2] if len(reading.tip) > 3 else 0.0
+            truth.pose.orientation = yaw_quaternion(reading.tip[-1])
+            self.truth_pub.publish(truth)
+
+    def publish_diagnostics(self) -> None:
+        """Periodic status: simulated time, duties, pressures."""
+        level = ERROR if self._watchdog_tripped else OK
+        message = 'watchdog tripped: vented' if self._watchdog_tripped else 'simulating'
+        self.diagnostics.update(level, message, sim_time=self.bench.time,
+                                duty=self._duty.tolist(),
+                                pressure=self.bench.true_pressure.tolist())
+        self.diagnostics.publish()
+
+    def destroy_node(self) -> None:
+        """Vent on the way out (the plant is left with every valve venting)."""
+        self.bench.vent()
+        self.get_logger().info(
+            f'shutting down: last valve_command seen {self.last_command}; valves vented')
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Entry point of ``sim_hardware_node`` (console script and ``ros2 run``)."""
+    return run_node(SimHardwareNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
+

@@ -1,0 +1,168 @@
+"""Simulated two-segment arm bench: 4 valve-driven chambers, sensors and the arm's true shape.
+
+Chamber order ``[seg1_A, seg1_B, seg2_A, seg2_B]``; the signed pressure of segment k is
+``p_k = P_kA − P_kB`` (positive bends toward +y, paper 000 convention in DESIGN.md).
+
+Mechanics (a documented modelling choice, docs/models.md "Node suite"): the arm is
+quasi-static -- its shape is the static equilibrium of the planar-arm model
+(``softarm_ros.models.discretized.PlanarArm.solve``) under a dead tip load -- driven by the
+*effective* segment pressures, which follow the chamber pressures through a first-order lag of
+time constant ``mechanical_time_constant`` (the elastomer's viscous response). The lag filters
+the 30 Hz PWM ripple of the chamber pressure the way the real actuator's inertia and damping do.
+
+Sensing: every :meth:`ArmBench.step` integrates ``oversample`` equal sub-steps and reports the
+mean of the pressure sensor's readings over them (an oversampled ADC, as the valve board does),
+and the true tip heading through an IMU-like angle sensor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
+from softarm_ros.sim.sensors import Sensor, SensorParams, pressure_sensor_params
+
+CHAMBERS = ('seg1_A', 'seg1_B', 'seg2_A', 'seg2_B')
+PAPER_000_LOAD = 0.294  # N, vertical tip load of paper 000 Fig. 4
+DEAD_LOAD = (0.0, -PAPER_000_LOAD)  # N, (Fx, Fy) in the base frame: hanging weight along -y
+IMU_JOINTS = ('tip_heading',)
+
+
+def segment_pressures(chamber_pressures) -> np.ndarray:
+    """Signed segment pressures ``P_A − P_B`` [Pa], shape (n_chambers // 2,)."""
+    p = np.asarray(chamber_pressures, dtype=float).reshape(-1, 2)
+    return p[:, 0] - p[:, 1]
+
+
+def chamber_setpoints(signed_pressures) -> np.ndarray:
+    """Per-chamber gauge setpoints [Pa] for signed segment pressures: the other chamber vents.
+
+    Inverse of :func:`segment_pressures` with the cheapest split: ``P_A = max(p, 0)``,
+    ``P_B = max(−p, 0)``; shape (2 · n_segments,) in ``[seg1_A, seg1_B, seg2_A, ...]`` order.
+    """
+    p = np.asarray(signed_pressures, dtype=float).reshape(-1)
+    return np.column_stack([np.maximum(p, 0.0), np.maximum(-p, 0.0)]).reshape(-1)
+
+
+@dataclass(frozen=True)
+class ArmReading:
+    """What one bench step returns: measurements and the truth (SI units, base frame)."""
+
+    time: float  # s, simulated time at the end of the step
+    joint_names: tuple  # names of joint_positions
+    pressure: np.ndarray  # (4,) Pa gauge, measured (mean of oversampled readings)
+    joint_positions: np.ndarray  # (1,) rad, measured tip heading (IMU)
+    true_pressure: np.ndarray  # (4,) Pa gauge, chamber pressures at the end of the step
+    effective_pressure: np.ndarray  # (2,) Pa, lagged signed segment pressures driving the arm
+    tip: tuple  # (x [m], y [m], heading [rad]) true tip
+    points: np.ndarray  # (N+1, 2) m, true backbone
+
+
+class ArmBench:
+    """The simulated bench of the two-segment arm; deterministic for a given ``seed``.
+
+    Parameters
+    ----------
+    arm : object with ``solve(pressures, tip_force) -> shape`` (``shape.tip``, ``shape.points``)
+        The planar-arm model of paper 000 (``softarm_ros.models.discretized.PlanarArm``).
+    pneumatics : PneumaticParams
+        Valve/chamber parameters, shared by the 4 chambers.
+    tip_force : (Fx, Fy) [N] in the base frame; default the 0.294 N dead load of Fig. 4.
+    mechanical_time_constant : float [s], lag from chamber pressure to arm shape.
+    pressure_sensor, angle_sensor : SensorParams of the pressure sensors and the tip IMU.
+    oversample : int, pressure readings averaged per step.
+    seed : int, seeds the chamber spread and the sensor noise.
+    """
+
+    robot = 'two_segment_arm'
+    n_valves = len(CHAMBERS)
+
+    def __init__(self, arm: Any, pneumatics: PneumaticParams | None = None,
+                 tip_force=DEAD_LOAD, mechanical_time_constant: float = 0.05,
+                 pressure_sensor: SensorParams | None = None,
+                 angle_sensor: SensorParams | None = None, oversample: int = 8,
+                 conductance_spread: float = 0.0, seed: int = 0) -> None:
+        if not math.isfinite(mechanical_time_constant) or mechanical_time_constant <= 0.0:
+            raise ValueError('mechanical_time_constant must be finite and > 0')
+        if int(oversample) < 1:
+            raise ValueError('oversample must be >= 1')
+        force = np.asarray(tip_force, dtype=float).reshape(-1)
+        if force.shape != (2,) or not np.all(np.isfinite(force)):
+            raise ValueError(f'tip_force must be two finite numbers, got {tip_force!r}')
+        self.arm = arm
+        self.tip_force = (float(force[0]), float(force[1]))
+        self.time_constant = float(mechanical_time_constant)
+        self.oversample = int(oversample)
+        seeds = np.random.SeedSequence(seed).spawn(3)
+        self.plant = PneumaticPlant(pneumatics, n_chambers=len(CHAMBERS),
+                                    seed=int(seeds[0].generate_state(1)[0]),
+                                    conductance_spread=conductance_spread)
+        full_scale = max(206.8e3, 1.2 * self.plant.params.supply_pressure)
+        self.pressure_sensor = Sensor(pressure_sensor or pressure_sensor_params(full_scale),
+                                      seed=int(seeds[1].generate_state(1)[0]))
+        self.angle_sensor = Sensor(angle_sensor or SensorParams(noise_std=1e-3),
+                                   seed=int(seeds[2].generate_state(1)[0]))
+        self._effective = np.zeros(len(CHAMBERS) // 2)
+        self._shape = self._solve(self._effective.copy())
+
+    def _solve(self, segment_pressures: np.ndarray):
+        """Quasi-static shape, warm-started from the previous one when the model allows."""
+        previous = getattr(self, '_shape', None)
+        angles = getattr(previous, 'angles', None)
+        if angles is not None and getattr(previous, 'success', True):
+            try:
+                return self.arm.solve(segment_pressures, tip_force=self.tip_force,
+                                      initial_angles=angles)
+            except TypeError:  # a model without warm starts
+                pass
+        return self.arm.solve(segment_pressures, tip_force=self.tip_force)
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return self.plant.time
+
+    @property
+    def true_pressure(self) -> np.ndarray:
+        """True chamber gauge pressures [Pa], shape (4,)."""
+        return self.plant.pressure
+
+    @property
+    def shape(self):
+        """The arm's true shape now (the model's shape object)."""
+        return self._shape
+
+    def set_duty(self, duty) -> None:
+        """Command the 4 valve duties (0..1; NaN vents); wrong length raises ValueError."""
+        self.plant.set_duty(duty)
+
+    def vent(self) -> None:
+        """Every valve to the venting state."""
+        self.plant.vent()
+
+    def step(self, duration: float) -> ArmReading:
+        """Advance ``duration`` s with the current duties; return the readings and the truth."""
+        if not math.isfinite(duration) or duration <= 0.0:
+            raise ValueError(f'duration must be finite and > 0, got {duration!r}')
+        # Whole plant steps, split as evenly as possible over the oversampled readings.
+        plant_step = self.plant.params.step
+        total = max(self.oversample, int(round(duration / plant_step)))
+        bounds = np.round(np.linspace(0, total, self.oversample + 1)).astype(int)
+        readings = np.zeros(len(CHAMBERS))
+        for n_steps in np.diff(bounds):
+            h = n_steps * plant_step
+            decay = 1.0 - math.exp(-h / self.time_constant)  # exact first-order lag over h
+            true = self.plant.advance(h)
+            readings += self.pressure_sensor.measure(true)
+            self._effective += decay * (segment_pressures(true) - self._effective)
+        self._shape = self._solve(self._effective.copy())
+        x, y, heading = (float(v) for v in self._shape.tip)
+        return ArmReading(
+            time=self.time, joint_names=IMU_JOINTS, pressure=readings / self.oversample,
+            joint_positions=self.angle_sensor.measure(np.array([heading])),
+            true_pressure=self.plant.pressure, effective_pressure=self._effective.copy(),
+            tip=(x, y, heading), points=np.asarray(self._shape.points, dtype=float))
