@@ -27,4 +27,42 @@ arm:
   dead_load: [0.0, -0.294]       # N, base frame: 30 g weight over a pulley, toward -y
   max_pressure: 62052.8          # Pa (9 psi), |signed pressure| limit for IK, top of area table
 
-# A `bringup` section (nodes and parameters of this robot) is added by the node-suite issue.
+
+# ---- Node suite (issue 6): the valves, the board, the simulated bench and bringup ----------
+# Chamber order [seg1_A, seg1_B, seg2_A, seg2_B]; segment k's signed pressure is P_kA - P_kB.
+
+pneumatics:                      # softarm_ros.sim.pneumatics.PneumaticParams, every chamber
+  pwm_frequency: 30.0            # Hz, valve PWM (paper 002)
+  supply_pressure: 100.0e+3      # Pa gauge, regulator; above hardware.max_pressure
+  volume: 10.0e-6                # m^3, chamber (60 mm x ~120 mm^2) plus tubing
+  inlet_conductance: 1.0e-10     # m^3/(s Pa), ISO 6358 C, supply -> chamber
+  exhaust_conductance: 1.0e-10   # m^3/(s Pa), ISO 6358 C, chamber -> exhaust
+
+hardware:                        # the valve board
+  chambers: [seg1_A, seg1_B, seg2_A, seg2_B]
+  max_pressure: 70.0e+3          # Pa gauge per chamber: above it the chamber vents
+  max_duty: 1.0                  # highest PWM duty the controllers may command (0..1)
+  watchdog: 0.5                  # s without a valve command -> every valve vents
+  sensor_rate: 30.0              # Hz, pressure readings (one per PWM period)
+
+sim:                             # simulated bench (sim_hardware_node)
+  mechanical_time_constant: 0.1  # s, lag from chamber pressure to arm shape
+  pressure_noise: 300.0          # Pa, standard deviation of one sensor reading
+  angle_noise: 1.0e-3            # rad, tip IMU noise
+  oversample: 8                  # readings averaged per published pressure
+
+bringup:                         # softarm bringup config/two_segment_arm.yaml --sim
+  namespace: /softarm
+  nodes:                         # node name -> parameters (defaults from the sections above)
+    sim_hardware_node:           # --sim; replaced by serial_bridge_node with --port DEV
+      rate: 30.0                 # Hz of simulated time
+      time_scale: 1.0            # simulated s per wall s
+      seed: 0
+    pressure_controller_node:
+      kp: 2.0e-5                 # duty per Pa
+      ki: 1.0e-4                 # duty per Pa s
+    ik_node:
+      workspace: [-0.05, 0.16, -0.14, 0.13]   # m, accepted goal box [x_min, x_max, y_min, y_max]
+      tolerance: 1.0e-3          # m, largest predicted tip error of a published solution
+    shape_node:
+      rate: 30.0                 # Hz

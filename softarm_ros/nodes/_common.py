@@ -372,3 +372,15 @@ def yaw_quaternion(angle: float):
     from geometry_msgs.msg import Quaternion
 
     return Quaternion(x=0.0, y=0.0, z=math.sin(angle / 2.0), w=math.cos(angle / 2.0))
+
+
+def stop_executor(executor, timeout: float = 5.0) -> None:
+    """Shut an executor down and wait for the callbacks still running on its worker threads.
+
+    ``Executor.shutdown`` in Jazzy returns without waiting for in-flight callbacks; destroying
+    nodes under them makes those callbacks fail. Joining the worker pool first avoids that.
+    """
+    executor.shutdown(timeout_sec=timeout)
+    pool = getattr(executor, '_executor', None)  # MultiThreadedExecutor's ThreadPoolExecutor
+    if pool is not None:
+        pool.shutdown(wait=True)

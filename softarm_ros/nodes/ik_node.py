@@ -21,8 +21,8 @@ from std_msgs.msg import Float64MultiArray
 
 from softarm_ros.nodes._common import (BASE_FRAME, COMMAND_QOS, ERROR, OK, WARN, Param,
                                        SoftarmNode, float_list, run_node)
-from softarm_ros.sim.arm import DEAD_LOAD, chamber_setpoints
-from softarm_ros.sim.bench import arm_model, hardware_limits
+from softarm_ros.sim.arm import chamber_setpoints
+from softarm_ros.sim.bench import arm_model, arm_operating_point
 
 DIAGNOSTIC_PERIOD = 1.0  # s
 DEFAULT_WORKSPACE = [-0.02, 0.16, -0.16, 0.16]  # m, [x_min, x_max, y_min, y_max]
@@ -50,7 +50,7 @@ class IkNode(SoftarmNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('ik_node', **kwargs)
-        limits = hardware_limits(self.profile)
+        dead_load, max_pressure = arm_operating_point(self.profile)
         self.params = self.declare([
             Param('frame_id', BASE_FRAME, 'frame the goals must be given in'),
             Param('workspace', list(DEFAULT_WORKSPACE), 'accepted goal box [x_min, x_max, '
@@ -58,10 +58,11 @@ class IkNode(SoftarmNode):
             Param('plane_tolerance', 1e-3, 'largest |z| of a goal [m]', 0.0, 1.0),
             Param('tolerance', 1e-3, 'largest predicted tip error of a published solution [m]',
                   1e-6, 0.05),
-            Param('tip_force', [float(v) for v in DEAD_LOAD], 'modelled dead load (Fx, Fy) '
-                  'in the base frame [N]', check=float_list('tip_force', 2)),
-            Param('max_pressure', limits['max_pressure'], 'largest chamber pressure the '
-                  'solver may use [Pa gauge] (safety limit)', 0.0, 1e6, read_only=True),
+            Param('ik_tolerance', 1e-5, 'tip error the solver aims for [m]', 1e-7, 0.01),
+            Param('tip_force', list(dead_load), 'modelled dead load (Fx, Fy) in the base '
+                  'frame [N]', check=float_list('tip_force', 2)),
+            Param('max_pressure', max_pressure, 'largest |signed segment pressure| the solver '
+                  'may use [Pa] (safety limit)', 0.0, 1e6, read_only=True),
         ])
         self.arm = arm_model(self.profile)
         self.warm_start = None
@@ -91,7 +92,8 @@ class IkNode(SoftarmNode):
 
         result = solve_tip_ik(self.arm, (p.x, p.y), tip_force=tuple(self.params['tip_force']),
                               max_pressure=self.params['max_pressure'],
-                              warm_start=self.warm_start)
+                              warm_start=self.warm_start,
+                              tolerance=self.params['ik_tolerance'])
         pressures = np.asarray(result.pressures, dtype=float).reshape(-1)
         error = float(result.error)
         safe = (np.all(np.isfinite(pressures))

@@ -35,8 +35,8 @@ class ShapeNode(SoftarmNode):
             Param('model', '', 'profile section to predict (empty: the first known one)',
                   read_only=True),
             Param('frame_id', BASE_FRAME, 'frame of the published shape', read_only=True),
-            Param('tip_force', [0.0, -0.294], 'modelled dead load (Fx, Fy) in the base frame '
-                  '[N] (planar arm)', check=float_list('tip_force', 2), read_only=True),
+            Param('tip_force', self._default_load(), 'modelled dead load (Fx, Fy) in the '
+                  'base frame [N] (planar arm)', check=float_list('tip_force', 2), read_only=True),
         ])
         self.model, self.n_chambers, self.predict = predictor_for(
             self.profile, self.params['model'], self.params['tip_force'])
@@ -49,6 +49,13 @@ class ShapeNode(SoftarmNode):
         self.create_timer(1.0 / self.params['rate'], self.on_timer)
         self.create_timer(DIAGNOSTIC_PERIOD, self.on_diagnostic_timer)
         self.diagnostics.update(OK, 'waiting for pressure readings', model=self.model)
+
+    def _default_load(self) -> list[float]:
+        if 'arm' not in self.profile:
+            return [0.0, 0.0]
+        from softarm_ros.sim.bench import arm_operating_point
+
+        return list(arm_operating_point(self.profile)[0])
 
     def on_pressure(self, msg: Float64MultiArray) -> None:
         """Keep the latest finite reading of the right length."""

@@ -51,6 +51,14 @@ def pneumatic_params(profile: Mapping[str, Any]) -> PneumaticParams:
     return PneumaticParams.from_dict(data)
 
 
+def arm_operating_point(profile: Mapping[str, Any]) -> tuple[tuple, float]:
+    """``((Fx, Fy) dead load [N], max |signed pressure| [Pa])`` from the ``arm`` section."""
+    from softarm_ros.models.discretized import arm_operating_point as operating_point
+
+    load, max_pressure = operating_point(section(profile, 'arm'))
+    return (float(load[0]), float(load[1])), float(max_pressure)
+
+
 def arm_model(profile: Mapping[str, Any]):
     """The planar arm of the profile's ``arm`` section (softarm_ros.models.discretized)."""
     from softarm_ros.models.discretized import PlanarArm
@@ -63,14 +71,15 @@ def build_bench(profile: Mapping[str, Any], seed: int = 0):
     sim = _checked(profile, 'sim', SIM_KEYS)
     pneumatics = pneumatic_params(profile)
     if 'arm' in profile:
-        from softarm_ros.sim.arm import DEAD_LOAD, ArmBench
+        from softarm_ros.sim.arm import ArmBench
         from softarm_ros.sim.sensors import SensorParams, pressure_sensor_params
 
         full_scale = max(206.8e3, 1.2 * pneumatics.supply_pressure)
         pressure = pressure_sensor_params(full_scale, noise_std=float(
             sim.get('pressure_noise', 300.0)))
         return ArmBench(
-            arm_model(profile), pneumatics, tip_force=sim.get('tip_force', DEAD_LOAD),
+            arm_model(profile), pneumatics,
+            tip_force=sim.get('tip_force', arm_operating_point(profile)[0]),
             mechanical_time_constant=float(sim.get('mechanical_time_constant', 0.1)),
             pressure_sensor=pressure,
             angle_sensor=SensorParams(noise_std=float(sim.get('angle_noise', 1e-3))),

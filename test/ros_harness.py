@@ -1,0 +1,120 @@
+"""In-process ROS harness for integration tests: real nodes, real messages, one executor.
+
+Each :class:`RosHarness` owns its own rclpy context, a MultiThreadedExecutor spinning in a
+background thread and a probe node that records messages. Every wait has a timeout.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any, Callable
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+
+from softarm_ros.nodes._common import COMMAND_QOS, SENSOR_QOS, stamp_seconds, stop_executor
+
+NAMESPACE = '/softarm'
+
+
+class Recorder:
+    """Messages of one topic with the wall time they arrived."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.items: list[tuple[float, Any]] = []
+
+    def __call__(self, msg: Any) -> None:
+        with self.lock:
+            self.items.append((time.monotonic(), msg))
+
+    def messages(self) -> list:
+        with self.lock:
+            return [m for _, m in self.items]
+
+    def last(self):
+        with self.lock:
+            return self.items[-1][1] if self.items else None
+
+    def __len__(self) -> int:
+        with self.lock:
+            return len(self.items)
+
+
+class RosHarness:
+    """Start nodes in-process; record topics; publish; wait with timeouts."""
+
+    def __init__(self, threads: int = 4) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
+        self.probe = Node('probe', namespace=NAMESPACE, context=self.context)
+        self.executor.add_node(self.probe)
+        self.nodes: list[Node] = []
+        self._publishers: dict = {}
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001 - executor shut down under us at teardown
+            pass
+
+    def add(self, node_class: Callable[..., Node], **overrides: Any) -> Node:
+        """Construct a node in this context with parameter overrides and spin it."""
+        node = node_class(context=self.context, overrides=overrides)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def record(self, topic: str, msg_type, qos=None) -> Recorder:
+        recorder = Recorder()
+        self.probe.create_subscription(msg_type, topic, recorder,
+                                       qos if qos is not None else COMMAND_QOS)
+        return recorder
+
+    def record_sensor(self, topic: str, msg_type) -> Recorder:
+        return self.record(topic, msg_type, SENSOR_QOS)
+
+    def publish(self, topic: str, msg) -> None:
+        key = (topic, type(msg))
+        if key not in self._publishers:
+            self._publishers[key] = self.probe.create_publisher(type(msg), topic, COMMAND_QOS)
+        self._publishers[key].publish(msg)
+
+    def wait_for_subscribers(self, topic: str, msg_type, count: int = 1,
+                             timeout: float = 20.0) -> None:
+        key = (topic, msg_type)
+        if key not in self._publishers:
+            self._publishers[key] = self.probe.create_publisher(msg_type, topic, COMMAND_QOS)
+        wait_until(lambda: self._publishers[key].get_subscription_count() >= count, timeout,
+                   f'{count} subscriber(s) on {topic}')
+
+    def shutdown(self) -> None:
+        stop_executor(self.executor)
+        self._thread.join(timeout=5.0)
+        for node in self.nodes:
+            node.destroy_node()
+        self.probe.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, what: str = 'condition',
+               poll: float = 0.01) -> None:
+    """Poll ``predicate`` until true; fail the test with ``what`` after ``timeout`` wall s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(poll)
+    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+
+def sim_time(recorder: Recorder) -> float:
+    """Simulated time of the last stamped message of ``recorder`` (-inf if none yet)."""
+    last = recorder.last()
+    return stamp_seconds(last.header.stamp) if last is not None else float('-inf')
