@@ -55,14 +55,13 @@ class RosHarness:
         self.executor.add_node(self.probe)
         self.nodes: list[Node] = []
         self._publishers: dict = {}
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: BLE001 - executor shut down under us at teardown
-            pass
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
 
     def add(self, node_class: Callable[..., Node], **overrides: Any) -> Node:
         """Construct a node in this context with parameter overrides and spin it."""
@@ -95,8 +94,9 @@ class RosHarness:
                    f'{count} subscriber(s) on {topic}')
 
     def shutdown(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10.0)
         stop_executor(self.executor)
-        self._thread.join(timeout=5.0)
         for node in self.nodes:
             node.destroy_node()
         self.probe.destroy_node()

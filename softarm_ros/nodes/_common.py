@@ -375,12 +375,14 @@ def yaw_quaternion(angle: float):
 
 
 def stop_executor(executor, timeout: float = 5.0) -> None:
-    """Shut an executor down and wait for the callbacks still running on its worker threads.
+    """Shut down an executor that is no longer spinning, without failing late callbacks.
 
-    ``Executor.shutdown`` in Jazzy returns without waiting for in-flight callbacks; destroying
-    nodes under them makes those callbacks fail. Joining the worker pool first avoids that.
+    ``Executor.shutdown`` in Jazzy destroys its guard condition at once, without waiting for
+    callbacks still queued on a MultiThreadedExecutor's worker pool; those then fail with
+    ``InvalidHandle``. Joining the pool first lets them finish normally. Call this only after
+    the loop calling ``spin_once`` has stopped.
     """
-    executor.shutdown(timeout_sec=timeout)
     pool = getattr(executor, '_executor', None)  # MultiThreadedExecutor's ThreadPoolExecutor
     if pool is not None:
         pool.shutdown(wait=True)
+    executor.shutdown(timeout_sec=timeout)

@@ -124,6 +124,9 @@ def _workspace_check(value) -> str | None:
     return None
 
 
+NODE = IkNode  # what `softarm bringup` instantiates
+
+
 def main(args=None) -> int:
     """Entry point of ``ik_node``."""
     return run_node(IkNode, args)

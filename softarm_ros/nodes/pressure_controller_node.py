@@ -54,6 +54,7 @@ class PressureControllerNode(SoftarmNode):
         self.setpoint = np.zeros(self.n)
         self.last_duty = np.zeros(self.n)
         self._last_reading = time.monotonic()
+        self.stopped = False  # after vent(): only all-vent commands go out
         self.command_pub = self.create_publisher(Float64MultiArray, 'valve_command',
                                                  COMMAND_QOS)
         self.create_subscription(Float64MultiArray, 'pressure_setpoint', self.on_setpoint,
@@ -95,6 +96,9 @@ class PressureControllerNode(SoftarmNode):
             self.publish_duty(np.zeros(self.n))
             return
         self._last_reading = time.monotonic()
+        if self.stopped:
+            self.publish_duty(np.zeros(self.n))
+            return
         duty = self.controller.update(self.setpoint, values, 1.0 / self.params['sensor_rate'])
         self.publish_duty(duty)
 
@@ -116,7 +120,8 @@ class PressureControllerNode(SoftarmNode):
         self.diagnostics.publish()
 
     def vent(self) -> None:
-        """Publish an all-vent command now (used on shutdown)."""
+        """Stop controlling: publish an all-vent command now and on every later reading."""
+        self.stopped = True
         self.setpoint = np.zeros(self.n)
         self.controller.reset()
         self.publish_duty(np.zeros(self.n))
@@ -128,6 +133,9 @@ class PressureControllerNode(SoftarmNode):
         except Exception:  # noqa: BLE001 - the context may already be shut down
             pass
         super().destroy_node()
+
+
+NODE = PressureControllerNode  # what `softarm bringup` instantiates
 
 
 def main(args=None) -> int:

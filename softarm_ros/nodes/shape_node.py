@@ -149,6 +149,9 @@ def _tangent_quaternions(points: np.ndarray) -> list[tuple]:
     return [planar_quaternion(float(h)) for h in headings]
 
 
+NODE = ShapeNode  # what `softarm bringup` instantiates
+
+
 def main(args=None) -> int:
     """Entry point of ``shape_node``."""
     return run_node(ShapeNode, args)

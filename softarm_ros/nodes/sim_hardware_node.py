@@ -183,6 +183,9 @@ class SimHardwareNode(SoftarmNode):
         super().destroy_node()
 
 
+NODE = SimHardwareNode  # what `softarm bringup` instantiates
+
+
 def main(args=None) -> int:
     """Entry point of ``sim_hardware_node`` (console script and ``ros2 run``)."""
     return run_node(SimHardwareNode, args)

@@ -1,0 +1,63 @@
+"""``softarm bringup PROFILE.yaml [--sim | --port DEV]``: every node of a robot, one process."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+
+COMMAND = ('bringup',)
+HELP = ("start every node the profile's bringup section names, in one process "
+        '(multi-threaded executor); Ctrl-C vents and stops')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('profile', metavar='PROFILE.yaml',
+                        help='robot profile (path or name in config/) with a bringup section')
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument('--sim', action='store_true',
+                      help='simulated bench (sim_hardware_node)')
+    mode.add_argument('--port', metavar='DEV',
+                      help='real board on serial port DEV (serial_bridge_node)')
+    parser.add_argument('--time-scale', type=float, default=None, metavar='X',
+                        help='with --sim: simulated seconds per wall second (default: profile)')
+
+
+def run(args: argparse.Namespace) -> int:
+    from softarm_ros.nodes._common import ensure_network_env
+    from softarm_ros.profile import load_profile
+
+    ensure_network_env()
+    profile = load_profile(args.profile)
+    mode = 'sim' if args.sim else ('port' if args.port else 'profile')
+    extra = {}
+    if args.time_scale is not None:
+        if not args.sim:
+            raise ValueError('--time-scale needs --sim')
+        extra['sim_hardware_node'] = {'time_scale': float(args.time_scale)}
+
+    from softarm_ros.nodes._bringup import Bringup
+
+    stop = {'requested': False}
+
+    def request_stop(signum, frame):  # noqa: ARG001 - signal handler signature
+        stop['requested'] = True
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        stack = Bringup(profile, mode=mode, port=args.port, extra=extra)
+        logger = next(iter(stack.nodes.values())).get_logger()
+        logger.info(f'bringup {profile.get("_path")}: {", ".join(stack.nodes)} in '
+                    f'{stack.namespace}; network ROS_AUTOMATIC_DISCOVERY_RANGE='
+                    f'{os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]} '
+                    f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]}')
+        try:
+            while not stop['requested'] and stack.context.ok():
+                stack.spin_once(0.1)
+        finally:
+            logger.info('stopping: venting')
+            stack.shutdown()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0

@@ -1,0 +1,132 @@
+"""Bring up the nodes a robot profile names, in one process (``softarm bringup`` and the demo).
+
+The profile's ``bringup`` section::
+
+    bringup:
+      namespace: /softarm
+      nodes:
+        sim_hardware_node: {rate: 30.0}     # node name -> parameter overrides
+        pressure_controller_node: {}
+        ...
+
+Hardware mode picks the bench: ``sim`` keeps ``sim_hardware_node``; ``port`` replaces it with
+``serial_bridge_node`` (parameter ``port``). Every node receives ``profile`` = the profile's
+path. Shutdown (:meth:`Bringup.shutdown`) vents first: every node with a ``vent()`` method
+stops commanding and publishes all-vent, the executor keeps spinning briefly so the hardware
+receives it, then the nodes are destroyed (the bench/bridge vents its valves on destroy).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from typing import Any, Mapping
+
+from softarm_ros.nodes._common import DEFAULT_NAMESPACE, ensure_network_env, stop_executor
+from softarm_ros.profile import ProfileError, section
+
+HARDWARE_NODES = ('sim_hardware_node', 'serial_bridge_node')
+VENT_SPIN = 0.5  # s of spinning after the vent commands so the hardware sees them
+
+
+def node_class(name: str):
+    """The node class of ``softarm_ros.nodes.<name>`` (its module-level ``NODE``)."""
+    try:
+        module = importlib.import_module(f'softarm_ros.nodes.{name}')
+    except ModuleNotFoundError as exc:
+        raise ProfileError(f'bringup: no node named "{name}" in softarm_ros.nodes') from exc
+    cls = getattr(module, 'NODE', None)
+    if cls is None:
+        raise ProfileError(f'bringup: softarm_ros.nodes.{name} defines no NODE class')
+    return cls
+
+
+def plan(profile: Mapping[str, Any], mode: str = 'profile', port: str | None = None,
+         extra: Mapping[str, Mapping[str, Any]] | None = None) -> tuple[str, dict]:
+    """``(namespace, {node name: parameter overrides})`` for a profile and a hardware mode.
+
+    mode: ``'sim'`` (simulated bench), ``'port'`` (serial bridge on ``port``) or ``'profile'``
+    (whatever the profile lists). ``extra`` adds or overrides parameters per node.
+    """
+    spec = section(profile, 'bringup')
+    unknown = sorted(set(spec) - {'namespace', 'nodes'})
+    if unknown:
+        raise ProfileError(f'bringup: unknown key(s) {unknown}; known: [namespace, nodes]')
+    nodes = {name: dict(params or {}) for name, params in dict(spec.get('nodes') or {}).items()}
+    if not nodes:
+        raise ProfileError('bringup: the profile names no nodes')
+    if mode in ('sim', 'port'):
+        hardware = {name: nodes.pop(name) for name in HARDWARE_NODES if name in nodes}
+        if mode == 'sim':
+            nodes = {'sim_hardware_node': hardware.get('sim_hardware_node', {}), **nodes}
+        else:
+            bridge = dict(hardware.get('serial_bridge_node', {}))
+            bridge['port'] = port
+            nodes = {'serial_bridge_node': bridge, **nodes}
+    for name, params in (extra or {}).items():
+        nodes.setdefault(name, {}).update(params)
+    path = profile.get('_path', '')
+    for params in nodes.values():
+        params.setdefault('profile', path)
+    return str(spec.get('namespace', DEFAULT_NAMESPACE)), nodes
+
+
+class Bringup:
+    """Every node of a plan in one context, spun by one MultiThreadedExecutor."""
+
+    def __init__(self, profile: Mapping[str, Any], mode: str = 'profile',
+                 port: str | None = None, extra: Mapping[str, Mapping[str, Any]] | None = None,
+                 args: list[str] | None = None, threads: int = 4) -> None:
+        ensure_network_env()
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.namespace, self.plan = plan(profile, mode, port, extra)
+        classes = {name: node_class(name) for name in self.plan}  # fail before rclpy.init
+        self.context = Context()
+        # Our own SIGINT handling: rclpy's would shut the context down before we can vent.
+        rclpy.init(args=args, context=self.context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
+        self.nodes: dict[str, Any] = {}
+        try:
+            for name, params in self.plan.items():
+                node = classes[name](namespace=self.namespace, overrides=params,
+                                     context=self.context)
+                self.nodes[name] = node
+                self.executor.add_node(node)
+        except Exception:
+            self._destroy()
+            raise
+
+    def spin_once(self, timeout: float = 0.1) -> None:
+        """Run ready callbacks for up to ``timeout`` s (returns so signals are handled)."""
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def spin_for(self, duration: float) -> None:
+        """Spin for ``duration`` wall seconds."""
+        end = time.monotonic() + duration
+        while time.monotonic() < end:
+            self.spin_once(min(0.05, max(0.0, end - time.monotonic())))
+
+    def shutdown(self) -> None:
+        """Vent, let the hardware hear it, destroy the nodes, shut the context down."""
+        if not self.context.ok():
+            return
+        for node in self.nodes.values():
+            if callable(getattr(node, 'vent', None)):
+                node.vent()
+        self.spin_for(VENT_SPIN)
+        self._destroy()
+
+    def _destroy(self) -> None:
+        import rclpy
+
+        stop_executor(self.executor)
+        # Hardware last: the controllers' final vent is already on the wire.
+        for name in sorted(self.nodes, key=lambda n: n in HARDWARE_NODES):
+            self.nodes[name].destroy_node()
+        self.nodes = {}
+        rclpy.try_shutdown(context=self.context)

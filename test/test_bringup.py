@@ -1,0 +1,94 @@
+"""``softarm bringup``: one process, parameters from the profile, SIGINT vents (issue 6).
+
+The bringup runs as a real subprocess; this test process watches its topics over loopback.
+"""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PointStamped
+from std_msgs.msg import Float64MultiArray
+from ros_harness import RosHarness, wait_until
+
+from softarm_ros.nodes._bringup import plan
+from softarm_ros.profile import ProfileError, load_profile
+
+WALL_TIMEOUT = 60.0  # s
+
+
+def test_plan_takes_nodes_and_parameters_from_the_profile():
+    namespace, nodes = plan(load_profile('two_segment_arm'), mode='sim')
+    assert namespace == '/softarm'
+    assert list(nodes) == ['sim_hardware_node', 'pressure_controller_node', 'ik_node',
+                           'shape_node']
+    assert nodes['pressure_controller_node']['kp'] == pytest.approx(2e-5)
+    assert all(p['profile'].endswith('two_segment_arm.yaml') for p in nodes.values())
+
+
+def test_plan_with_a_port_swaps_the_simulator_for_the_serial_bridge():
+    _, nodes = plan(load_profile('two_segment_arm'), mode='port', port='/dev/ttyACM0')
+    assert 'sim_hardware_node' not in nodes
+    assert nodes['serial_bridge_node']['port'] == '/dev/ttyACM0'
+
+
+def test_plan_refuses_a_profile_without_bringup(tmp_path):
+    path = tmp_path / 'bare.yaml'
+    path.write_text('arm: {}\n')
+    with pytest.raises(ProfileError, match='bringup'):
+        plan(load_profile(path))
+
+
+def test_unknown_node_parameter_is_a_clear_error(tmp_path):
+    text = (load_profile('two_segment_arm')['_path'])
+    source = open(text, encoding='utf-8').read().replace('kp: 2.0e-5', 'kp: 2.0e-5\n      kq: 1')
+    path = tmp_path / 'typo.yaml'
+    path.write_text(source)
+    result = subprocess.run([sys.executable, '-m', 'softarm_ros.cli', 'bringup', str(path),
+                             '--sim'], capture_output=True, text=True, timeout=WALL_TIMEOUT)
+    assert result.returncode == 1
+    assert "unknown parameter(s) ['kq']" in result.stderr
+    assert 'Traceback' not in result.stderr
+
+
+@pytest.mark.timeout(180)
+def test_sigint_vents_and_exits_cleanly():
+    """Ctrl-C: the last valve_command the (simulated) hardware saw is all-vent, no traceback.
+
+    The child starts without ROS_AUTOMATIC_DISCOVERY_RANGE: bringup itself must set it to
+    LOCALHOST (it logs the setting, which is asserted here too).
+    """
+    env = dict(os.environ)
+    env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    ros = RosHarness()
+    valves = ros.record('valve_command', Float64MultiArray)
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'softarm_ros.cli', 'bringup', 'two_segment_arm', '--sim'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        ros.wait_for_subscribers('tip_goal', PointStamped, timeout=WALL_TIMEOUT)
+        goal = PointStamped()
+        goal.header.frame_id = 'softarm_base'
+        goal.point.x, goal.point.y = 0.1245, -0.0592  # model tip at (20, -20) kPa
+        ros.publish('tip_goal', goal)
+        wait_until(lambda: any(max(m.data) > 0.05 for m in valves.messages()), WALL_TIMEOUT,
+                   'the valves to open')
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=WALL_TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        ros.shutdown()
+    log = out + err
+    assert proc.returncode == 0, log
+    assert 'Traceback' not in log and 'exception' not in log.lower(), log
+    assert 'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST' in log
+    seen = re.search(r'last valve_command seen \[([^\]]*)\]', log)
+    assert seen, log
+    np.testing.assert_array_equal([float(v) for v in seen.group(1).split(',')], 0.0)
+    np.testing.assert_array_equal(valves.last().data, 0.0)
