@@ -80,7 +80,7 @@ def test_bad_input_exits_1_with_message(words):
 def test_demo_runs_and_saves_plot(tmp_path):
     """Truth: the model demo reaches every Fig. 4-like target with gravity compensation,
     exits 0, prints the table and writes a PNG."""
-    run = softarm('demo', '--out', str(tmp_path / 'out'))
+    run = softarm('demo', '--model-only', '--out', str(tmp_path / 'out'))
     assert run.returncode == 0, run.stderr
     assert 'all targets reached' in run.stdout
     png = tmp_path / 'out' / 'arm_model_demo.png'

@@ -1,8 +1,15 @@
-"""``softarm demo``: for now the model demonstration of the two-segment arm (paper 000 Fig. 4).
+"""``softarm demo``: the full stack in simulation (``make demo``), or the model demo alone.
 
-FK under the dead load, then IK to a jagged set of targets with and without gravity
-compensation, printed as a table and saved as a PNG. Exit 0 only if the compensated IK
-reaches every target. The logic lives in :mod:`softarm_ros.arm_demo`.
+Default: bring up the two-segment arm in simulation (sim_hardware_node, pressure controller,
+ik_node, shape_node in one process), send the Fig. 4-like tip goals of paper 000 with the
+0.294 N load modelled, wait for each to settle, print goal / reached tip / error / settle time
+and save ``out/demo_arm_stack.png``; then run the rPAM joint with SM and SM+FF on a sine
+(issue 3's simulation) and print amplitude and phase. Exit 0 only if every goal was reached
+within ``--tolerance``. Sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID if
+unset. The stack logic lives in :mod:`softarm_ros.nodes._stack_demo`.
+
+``--model-only``: the model demonstration (FK under the dead load, IK with and without gravity
+compensation; :mod:`softarm_ros.arm_demo`), no ROS.
 """
 
 from __future__ import annotations
@@ -12,7 +19,9 @@ from pathlib import Path
 from softarm_ros.commands._common import add_config, add_json, print_json, print_table
 
 COMMAND = ('demo',)
-HELP = 'model demonstration: FK under load and IK with/without gravity compensation'
+HELP = ('the full stack in simulation: arm tip goals through the ROS nodes, then the rPAM '
+        'joint (--model-only: the arm model demo without ROS)')
+TOLERANCE = 2e-3  # m, the simulated true tip must settle within this of each goal
 
 
 def add_arguments(parser):
@@ -20,10 +29,96 @@ def add_arguments(parser):
     parser.add_argument('--out', default='out', metavar='DIR',
                         help='directory for the plot (created; default out/)')
     parser.add_argument('--no-plot', action='store_true', help='skip the PNG')
+    parser.add_argument('--model-only', action='store_true',
+                        help='only the model demo of the arm (FK/IK, no ROS nodes)')
+    parser.add_argument('--tolerance-mm', type=float, default=TOLERANCE * 1e3, metavar='MM',
+                        help=f'goal tolerance of the true tip (default {TOLERANCE * 1e3:g} mm)')
+    parser.add_argument('--skip-joint', action='store_true', help='skip the rPAM joint part')
     add_json(parser)
 
 
 def run(args) -> int:
+    if args.model_only:
+        return run_model_demo(args)
+    return run_stack_demo(args)
+
+
+def run_stack_demo(args) -> int:
+    """The full stack: arm goals through the nodes, then the rPAM joint with SM and SM+FF."""
+    import time
+
+    from softarm_ros.nodes._common import ensure_network_env
+
+    ensure_network_env()
+    from softarm_ros.arm_demo import demo_targets
+    from softarm_ros.models.discretized import PlanarArm, arm_operating_point
+    from softarm_ros.nodes._stack_demo import plot_stack_demo, run_arm_stack
+    from softarm_ros.profile import load_profile, section
+
+    started = time.monotonic()
+    profile = load_profile(args.config)
+    arm_section = section(profile, 'arm')
+    load, _ = arm_operating_point(arm_section)
+    goals = demo_targets(PlanarArm.from_dict(arm_section), load)
+    tolerance = args.tolerance_mm * 1e-3
+    log = (lambda *a, **k: None) if args.json else print
+    log(f'Two-segment arm, full stack in simulation: {len(goals)} tip goals (paper 000 '
+        f'Fig. 4-like), dead load ({load[0]:g}, {load[1]:g}) N modelled')
+    result = run_arm_stack(profile, goals, tolerance=tolerance, log=log)
+    plot_path = None
+    if not args.no_plot:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        plot_path = out / 'demo_arm_stack.png'
+        plot_stack_demo(result, plot_path)
+    rows = [[f'{g.goal[0] * 1e3:.1f}', f'{g.goal[1] * 1e3:.1f}',
+             f'{g.reached[0] * 1e3:.2f}', f'{g.reached[1] * 1e3:.2f}',
+             f'{g.error * 1e3:.2f}', f'{g.predicted_error * 1e3:.2f}',
+             f'{g.settle_time:.2f}', 'yes' if g.ok else 'NO'] for g in result.goals]
+    joint = None if args.skip_joint else _joint_demo(log)
+    elapsed = time.monotonic() - started
+    if args.json:
+        print_json({'goals': [g.goal for g in result.goals],
+                    'reached': [g.reached for g in result.goals],
+                    'error': [g.error for g in result.goals],
+                    'predicted_error': [g.predicted_error for g in result.goals],
+                    'settle_time': [g.settle_time for g in result.goals],
+                    'tolerance': tolerance, 'joint': joint, 'elapsed': elapsed,
+                    'plot': str(plot_path) if plot_path else None, 'ok': result.ok})
+    else:
+        print()
+        print_table(rows, header=['goal x mm', 'goal y mm', 'tip x mm', 'tip y mm', 'error mm',
+                                  'pred. err mm', 'settle s', 'reached'])
+        if plot_path:
+            print(f'plot: {plot_path}')
+        print(f'{"all" if result.ok else "NOT all"} goals reached within {args.tolerance_mm:g} '
+              f'mm (settle times in simulated seconds)')
+        if joint is not None:
+            _print_joint(joint)
+        print(f'demo took {elapsed:.1f} s')
+    return 0 if result.ok else 1
+
+
+def _joint_demo(log):
+    """rPAM joint with SM and SM+FF on a sine (issue 3's simulation); None if unavailable."""
+    try:
+        from softarm_ros.joint_demo import run_joint_sine
+    except ImportError:
+        log('rPAM joint: the SM/SM+FF simulation is not available in this build')
+        return None
+    return run_joint_sine()
+
+
+def _print_joint(joint) -> None:
+    print()
+    print(f'rPAM joint on a {joint["amplitude_deg"]:g} deg, {joint["frequency"]:g} Hz sine:')
+    print_table([[name, f'{r["amplitude_deg"]:.2f}', f'{r["gain"]:.3f}', f'{r["phase_deg"]:.1f}']
+                 for name, r in joint['controllers'].items()],
+                header=['controller', 'amplitude deg', 'gain', 'phase deg'])
+
+
+def run_model_demo(args) -> int:
+    """The model demo (issue 2): FK under load, IK with and without gravity compensation."""
     from softarm_ros.arm_demo import demo_rows, plot_arm_demo, run_arm_demo
     from softarm_ros.models.discretized import PlanarArm, arm_operating_point
     from softarm_ros.profile import load_profile, section
