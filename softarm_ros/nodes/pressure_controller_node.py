@@ -1,7 +1,8 @@
 """pressure_controller_node: per-chamber pressure loop, ``pressure_setpoint`` → ``valve_command``.
 
 Event-driven: every measured ``pressure`` message produces one ``valve_command`` (duty 0..1 per
-valve) from :class:`softarm_ros.control.chamber_pi.ChamberPI`, with ``dt = 1 / sensor_rate``
+valve) from the velocity-form PI :class:`softarm_ros.control.pressure.PressureController`
+(issue 3), with ``dt = 1 / sensor_rate``
 (the board's sampling period), so the loop runs at the sensor rate in real and in simulated
 time alike. Setpoints are clipped to ``0..max_pressure`` (a read-only safety limit; a clipped
 setpoint is reported in diagnostics); duties never exceed ``max_duty`` (read-only). Before
@@ -16,7 +17,7 @@ import time
 import numpy as np
 from std_msgs.msg import Float64MultiArray
 
-from softarm_ros.control.chamber_pi import ChamberPI, ChamberPIParams
+from softarm_ros.control.pressure import PressureController, PressureControllerParams
 from softarm_ros.nodes._common import (COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN, Param,
                                        SoftarmNode, run_node)
 from softarm_ros.sim.bench import hardware_limits, pneumatic_params
@@ -32,14 +33,15 @@ class PressureControllerNode(SoftarmNode):
         limits = hardware_limits(self.profile)
         chambers = limits.get('chambers') or ['seg1_A', 'seg1_B', 'seg2_A', 'seg2_B']
         supply = pneumatic_params(self.profile).supply_pressure
-        defaults = ChamberPIParams()
         self.params = self.declare([
             Param('n_chambers', len(chambers), 'number of chambers / valves', 1, 64,
                   read_only=True),
-            Param('kp', defaults.kp, 'proportional gain [duty per Pa]', 0.0, 1e-2),
-            Param('ki', defaults.ki, 'integral gain [duty per Pa·s]', 0.0, 1e-1),
-            Param('supply_pressure', float(supply), 'supply pressure for the feedforward '
-                  'bias [Pa gauge]', 1.0, 1e6),
+            Param('kp', 2e-5, 'proportional gain [duty per Pa]', 0.0, 1e-2),
+            Param('ki', 1e-4, 'integral gain [duty per Pa·s]', 0.0, 1e-1),
+            Param('vent_below', 500.0, 'a setpoint at or below this vents the chamber [Pa]',
+                  0.0, 1e5),
+            Param('supply_pressure', float(supply), 'supply pressure [Pa gauge] (reported in '
+                  'diagnostics; setpoints above it saturate)', 1.0, 1e6, read_only=True),
             Param('sensor_rate', limits['sensor_rate'], 'rate of the pressure readings [Hz]; '
                   'the controller period is its inverse', 1.0, 1000.0),
             Param('sensor_timeout', 0.5, 'no pressure reading for this long vents [s]',
@@ -50,7 +52,7 @@ class PressureControllerNode(SoftarmNode):
                   0.0, 1.0, read_only=True),
         ])
         self.n = self.params['n_chambers']
-        self.controller = ChamberPI(self._pi_params(), self.n)
+        self.controller = PressureController(self.n, self._pi_params())
         self.setpoint = np.zeros(self.n)
         self.last_duty = np.zeros(self.n)
         self._last_reading = time.monotonic()
@@ -63,13 +65,14 @@ class PressureControllerNode(SoftarmNode):
         self.create_timer(DIAGNOSTIC_PERIOD, self.on_diagnostic_timer)
         self.diagnostics.update(OK, 'waiting for pressure readings')
 
-    def _pi_params(self) -> ChamberPIParams:
+    def _pi_params(self) -> PressureControllerParams:
         p = self.params
-        return ChamberPIParams(kp=p['kp'], ki=p['ki'], supply_pressure=p['supply_pressure'],
-                               max_duty=max(p['max_duty'], 1e-9))
+        return PressureControllerParams(proportional_gain=p['kp'], integral_gain=p['ki'],
+                                        vent_below=p['vent_below'],
+                                        upper=max(p['max_duty'], 1e-9))
 
     def on_parameters_changed(self, changes: dict) -> None:
-        """New gains take effect at the next reading; the integrals are kept."""
+        """New gains take effect at the next reading; the controller state is kept."""
         self.params.update(changes)
         self.controller.params = self._pi_params()
 
