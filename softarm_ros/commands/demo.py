@@ -76,6 +76,15 @@ def run_stack_demo(args) -> int:
              f'{g.error * 1e3:.2f}', f'{g.predicted_error * 1e3:.2f}',
              f'{g.settle_time:.2f}', 'yes' if g.ok else 'NO'] for g in result.goals]
     joint = None if args.skip_joint else _joint_demo(log)
+    joint_plot = None
+    if joint is not None and not args.no_plot:
+        from softarm_ros.joint_demo import plot_joint_sine
+
+        joint_plot = Path(args.out) / 'demo_joint_sine.png'
+        plot_joint_sine(joint, joint_plot)
+        joint = {k: v for k, v in joint.items() if k != 'traces'}
+    elif joint is not None:
+        joint = {k: v for k, v in joint.items() if k != 'traces'}
     elapsed = time.monotonic() - started
     if args.json:
         print_json({'goals': [g.goal for g in result.goals],
@@ -84,7 +93,8 @@ def run_stack_demo(args) -> int:
                     'predicted_error': [g.predicted_error for g in result.goals],
                     'settle_time': [g.settle_time for g in result.goals],
                     'tolerance': tolerance, 'joint': joint, 'elapsed': elapsed,
-                    'plot': str(plot_path) if plot_path else None, 'ok': result.ok})
+                    'plot': str(plot_path) if plot_path else None,
+                    'joint_plot': str(joint_plot) if joint_plot else None, 'ok': result.ok})
     else:
         print()
         print_table(rows, header=['goal x mm', 'goal y mm', 'tip x mm', 'tip y mm', 'error mm',
@@ -95,6 +105,8 @@ def run_stack_demo(args) -> int:
               f'mm (settle times in simulated seconds)')
         if joint is not None:
             _print_joint(joint)
+            if joint_plot:
+                print(f'plot: {joint_plot}')
         print(f'demo took {elapsed:.1f} s')
     return 0 if result.ok else 1
 
