@@ -50,3 +50,27 @@ pressure_controller:           # control/pressure.py, one PI per chamber
 feedforward:                   # eq. 24, from: softarm calibrate feedforward --config rpam_joint
   coefficients: [0.500272, 0.540870, -0.004244, 8.304336]  # duty per rad^k, lowest first
   angle_range: [-0.260777, 0.260777]  # rad, fitted range (+-14.9 deg)
+
+# ---- Node suite (issue 6): the board, the simulated bench and bringup ----------------------
+hardware:                      # the valve board (keys as in config/valve_board.yaml)
+  valves: 2                    # [rpam_1, rpam_2]
+  encoders: 1                  # the joint's AMT203
+  max_pressure: 150.0e+3       # Pa gauge per chamber, above the 138 kPa supply: never trips
+  max_duty: 1.0                # highest PWM duty on either valve (0..1)
+  watchdog: 0.5                # s without a valve command -> both valves vent
+  report_period: 0.0333333     # s between reports: one per 30 Hz PWM period
+
+bringup:                       # softarm bringup config/rpam_joint.yaml --sim
+  namespace: /softarm
+  nodes:
+    sim_hardware_node:
+      rate: 30.0               # Hz of simulated time (the PWM rate)
+      seed: 0
+    joint_controller_node:
+      controller: smff         # sm | smff
+      rate: 30.0               # Hz, at the PWM rate
+      # Tuned on the simulated joint at 30 Hz (test/test_nodes_joint.py): a 10 deg step
+      # settles within 1 deg in 0.9-1.2 s over seeds; the paper's K = 30, D = 0.0033
+      # (joint_controller above) take ~3 s on this plant.
+      gain: 120.0              # K, % duty per (deg/ms) per period
+      manifold: 0.001          # D_x, 1/ms

@@ -38,12 +38,12 @@ pneumatics:                      # softarm_ros.sim.pneumatics.PneumaticParams, e
   inlet_conductance: 1.0e-10     # m^3/(s Pa), ISO 6358 C, supply -> chamber
   exhaust_conductance: 1.0e-10   # m^3/(s Pa), ISO 6358 C, chamber -> exhaust
 
-hardware:                        # the valve board
-  chambers: [seg1_A, seg1_B, seg2_A, seg2_B]
+hardware:                        # the valve board (keys as in config/valve_board.yaml)
+  valves: 4                      # [seg1_A, seg1_B, seg2_A, seg2_B]
   max_pressure: 70.0e+3          # Pa gauge per chamber: above it the chamber vents
   max_duty: 1.0                  # highest PWM duty the controllers may command (0..1)
   watchdog: 0.5                  # s without a valve command -> every valve vents
-  sensor_rate: 30.0              # Hz, pressure readings (one per PWM period)
+  report_period: 0.0333333       # s between pressure reports (one per 30 Hz PWM period)
 
 sim:                             # simulated bench (sim_hardware_node)
   mechanical_time_constant: 0.1  # s, lag from chamber pressure to arm shape

@@ -2,9 +2,8 @@
 
 Pure simulation on issue 3's layers: :class:`softarm_ros.sim.joint.JointPlant` (valves,
 chambers, rPAM joint, encoder), :class:`softarm_ros.control.sliding_mode.SlidingModeController`
-without (SM) and with (SM+FF) the feedforward map, which is fitted here from a static duty
-sweep of the same plant (the calibration step of paper 002, eq. 24). Reports the amplitude
-ratio and phase lag from a least-squares sine fit (:func:`frequency_response`).
+without (SM) and with (SM+FF) the profile's calibrated feedforward map (eq. 24-25). Reports
+the amplitude ratio and phase lag from a least-squares sine fit (:func:`frequency_response`).
 """
 
 from __future__ import annotations
@@ -13,31 +12,25 @@ import math
 
 import numpy as np
 
-FF_SWEEP_DUTIES = np.linspace(0.2, 0.8, 13)  # duty sweep of the feedforward calibration
-
-
-def fit_feedforward(plant):
-    """Map(α) -> duty fitted (3rd order, paper 002 eq. 24) to the plant's static sweep."""
-    from softarm_ros.control.feedforward import FeedforwardMap
-
-    angles = [plant.static_angle(float(d)) for d in FF_SWEEP_DUTIES]
-    return FeedforwardMap.fit(angles, FF_SWEEP_DUTIES)
-
 
 def run_joint_sine(amplitude_deg: float = 10.0, frequency: float = 0.2,
-                   duration: float = 12.0, seed: int = 0) -> dict:
-    """SM and SM+FF on ``amplitude_deg`` · sin(2π f t); amplitude [deg], gain, phase lag [deg]."""
-    from softarm_ros.control.sliding_mode import SlidingModeController
-    from softarm_ros.sim.closed_loop import frequency_response, reference_signal, run_closed_loop
-    from softarm_ros.sim.joint import JointPlant
+                   duration: float = 12.0, seed: int = 0, profile: str = 'rpam_joint') -> dict:
+    """SM and SM+FF on ``amplitude_deg`` · sin(2π f t); amplitude [deg], gain, phase lag [deg].
 
-    amplitude = math.radians(amplitude_deg)
-    feedforward = fit_feedforward(JointPlant(seed=seed))
+    Plant, gains (paper 002's K = 30, D = 0.0033) and the calibrated feedforward map come from
+    the profile, exactly as ``softarm sim joint`` builds them.
+    """
+    from softarm_ros.commands.sim_joint import build
+    from softarm_ros.profile import load_profile
+    from softarm_ros.sim.closed_loop import frequency_response, reference_signal, run_closed_loop
+
+    loaded = load_profile(profile)
     results, traces = {}, {}
-    for name, ff in (('SM', None), ('SM+FF', feedforward)):
-        plant = JointPlant(seed=seed)
-        run = run_closed_loop(plant, SlidingModeController(feedforward=ff),
-                              reference_signal('sine', amplitude, frequency), duration)
+    for name, kind in (('SM', 'sm'), ('SM+FF', 'smff')):
+        plant, controller = build(loaded, kind, 'pneumatic', seed)
+        run = run_closed_loop(plant, controller,
+                              reference_signal('sine', math.radians(amplitude_deg), frequency),
+                              duration)
         gain, lag = frequency_response(run, frequency)
         results[name] = {'gain': gain, 'amplitude_deg': gain * amplitude_deg,
                          'phase_deg': -math.degrees(lag)}

@@ -31,10 +31,10 @@ class PressureControllerNode(SoftarmNode):
     def __init__(self, **kwargs) -> None:
         super().__init__('pressure_controller_node', **kwargs)
         limits = hardware_limits(self.profile)
-        chambers = limits.get('chambers') or ['seg1_A', 'seg1_B', 'seg2_A', 'seg2_B']
+        valves = int(limits.get('valves', 4))
         supply = pneumatic_params(self.profile).supply_pressure
         self.params = self.declare([
-            Param('n_chambers', len(chambers), 'number of chambers / valves', 1, 64,
+            Param('n_chambers', valves, 'number of chambers / valves', 1, 64,
                   read_only=True),
             Param('kp', 2e-5, 'proportional gain [duty per Pa]', 0.0, 1e-2),
             Param('ki', 1e-4, 'integral gain [duty per Pa·s]', 0.0, 1e-1),

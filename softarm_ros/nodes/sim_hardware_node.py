@@ -43,7 +43,8 @@ class SimHardwareNode(SoftarmNode):
         super().__init__('sim_hardware_node', **kwargs)
         limits = hardware_limits(self.profile)
         self.params = self.declare([
-            Param('rate', 30.0, 'simulation step and publication rate [Hz of simulated time]',
+            Param('rate', limits['sensor_rate'], 'simulation step and publication rate '
+                  '[Hz of simulated time]',
                   1.0, 1000.0, read_only=True),
             Param('time_scale', 1.0, 'simulated seconds per wall second (> 1: faster than '
                   'real time)', 0.01, 1000.0),

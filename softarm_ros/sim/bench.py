@@ -8,15 +8,20 @@ bench is built follows from the model sections present: ``arm`` → :class:`ArmB
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Mapping
+
+import numpy as np
 
 from softarm_ros.profile import ProfileError, section
 from softarm_ros.sim.pneumatics import PneumaticParams
 
-HARDWARE_KEYS = {'chambers': list, 'max_pressure': float, 'max_duty': float,
-                 'watchdog': float, 'sensor_rate': float}
-HARDWARE_DEFAULTS = {'max_pressure': 62e3, 'max_duty': 1.0, 'watchdog': 0.5,
-                     'sensor_rate': 30.0}
+# The board's keys (shared with the hardware link, config/valve_board.yaml).
+HARDWARE_KEYS = {'name', 'valves', 'sensors', 'encoders', 'pwm_frequency', 'watchdog',
+                 'report_period', 'max_pressure', 'max_duty', 'baud', 'pressure_full_scale',
+                 'pressure_noise', 'encoder_counts_per_revolution'}
+HARDWARE_DEFAULTS = {'max_pressure': 120e3, 'max_duty': 1.0, 'watchdog': 0.5,
+                     'report_period': 1.0 / 30.0}
 SIM_KEYS = {'mechanical_time_constant', 'tip_force', 'pressure_noise', 'angle_noise',
             'oversample', 'conductance_spread'}
 
@@ -32,7 +37,8 @@ def _checked(profile: Mapping[str, Any], name: str, known) -> dict:
 
 
 def hardware_limits(profile: Mapping[str, Any]) -> dict[str, Any]:
-    """The ``hardware`` section with defaults: max_pressure [Pa], max_duty, watchdog [s].
+    """The ``hardware`` section with defaults: max_pressure [Pa], max_duty, watchdog [s],
+    report_period [s] and the derived ``sensor_rate`` = 1 / report_period [Hz].
 
     ``max_pressure`` may be one value or one per chamber; the smallest applies to all (a
     node parameter holds one number).
@@ -40,8 +46,11 @@ def hardware_limits(profile: Mapping[str, Any]) -> dict[str, Any]:
     data = {**HARDWARE_DEFAULTS, **_checked(profile, 'hardware', HARDWARE_KEYS)}
     limit = data['max_pressure']
     data['max_pressure'] = float(min(limit) if isinstance(limit, (list, tuple)) else limit)
-    for key in ('max_duty', 'watchdog', 'sensor_rate'):
+    for key in ('max_duty', 'watchdog', 'report_period'):
         data[key] = float(data[key])
+    if not data['report_period'] > 0.0:
+        raise ProfileError(f'hardware.report_period must be > 0, got {data["report_period"]}')
+    data['sensor_rate'] = 1.0 / data['report_period']
     return data
 
 
@@ -85,5 +94,67 @@ def build_bench(profile: Mapping[str, Any], seed: int = 0):
             angle_sensor=SensorParams(noise_std=float(sim.get('angle_noise', 1e-3))),
             oversample=int(sim.get('oversample', 8)),
             conductance_spread=float(sim.get('conductance_spread', 0.0)), seed=seed)
+    if 'joint' in profile:
+        return JointBench(profile, seed=seed,
+                          pressure_noise=float(sim.get('pressure_noise', 300.0)))
     where = profile.get('_path', 'profile')
-    raise ProfileError(f'{where}: no robot model section the simulator knows (arm)')
+    raise ProfileError(f'{where}: no robot model section the simulator knows (arm, joint)')
+
+
+@dataclass(frozen=True)
+class BenchReading:
+    """One step of a bench: measured values and, where the robot has one, the true tip."""
+
+    time: float  # s, simulated
+    pressure: np.ndarray  # (n_valves,) Pa gauge, measured
+    joint_names: tuple
+    joint_positions: np.ndarray  # rad or m, measured
+    tip: tuple | None = None  # (x, y, heading) true tip [m, m, rad] or None
+
+
+class JointBench:
+    """The rPAM joint bench (paper 002): 2 valves ``[rpam_1, rpam_2]``, chambers, encoder.
+
+    A thin adapter of :class:`softarm_ros.sim.joint.JointPlant` (issue 3) to the bench
+    interface of sim_hardware_node; the encoder reading is the plant's own (12-bit AMT203).
+    """
+
+    robot = 'rpam_joint'
+    n_valves = 2
+    joint_names = ('rpam_joint',)
+
+    def __init__(self, profile: Mapping[str, Any], seed: int = 0,
+                 pressure_noise: float = 300.0) -> None:
+        from softarm_ros.sim.joint import joint_plant_from_profile
+        from softarm_ros.sim.sensors import Sensor, pressure_sensor_params
+
+        self.plant = joint_plant_from_profile(profile, seed=seed)
+        full_scale = max(206.8e3, 1.2 * self.plant.pneumatic_params.supply_pressure)
+        self.pressure_sensor = Sensor(pressure_sensor_params(full_scale,
+                                                             noise_std=pressure_noise),
+                                      seed=seed + 1)
+        self._duty = np.full(self.n_valves, 0.5)  # the plant starts at its neutral duty
+
+    @property
+    def time(self) -> float:
+        return self.plant.time
+
+    @property
+    def true_pressure(self) -> np.ndarray:
+        return np.asarray(self.plant.pressures, dtype=float)
+
+    def set_duty(self, duty) -> None:
+        values = np.asarray(duty, dtype=float).reshape(-1)
+        if values.shape != (self.n_valves,):
+            raise ValueError(f'expected {self.n_valves} duty values, got {values.size}')
+        self._duty = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0)
+
+    def vent(self) -> None:
+        self._duty = np.zeros(self.n_valves)
+
+    def step(self, duration: float) -> BenchReading:
+        angle = self.plant.step(self._duty, duration)
+        return BenchReading(time=self.plant.time,
+                            pressure=self.pressure_sensor.measure(self.true_pressure),
+                            joint_names=self.joint_names,
+                            joint_positions=np.array([angle]))

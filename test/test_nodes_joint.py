@@ -1,0 +1,83 @@
+"""rPAM joint through real rclpy nodes: sim_hardware_node + joint_controller_node (issue 6).
+
+The simulator runs in lockstep with the controller in event mode (one update per encoder
+reading, dt from the stamps), so the closed loop is deterministic in simulated time.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from ros_harness import RosHarness, sim_time, wait_until
+
+from softarm_ros.nodes._bringup import plan
+from softarm_ros.nodes._common import stamp_seconds
+from softarm_ros.nodes.joint_controller_node import JointControllerNode
+from softarm_ros.nodes.sim_hardware_node import SimHardwareNode
+from softarm_ros.profile import load_profile
+
+PROFILE = 'rpam_joint'
+STEP = math.radians(10.0)  # rad
+BAND = math.radians(1.0)  # rad
+SETTLE = 2.0  # s of simulated time
+WALL_TIMEOUT = 90.0
+
+
+@pytest.fixture(params=['sm', 'smff'])
+def joint_stack(request):
+    _, nodes = plan(load_profile(PROFILE), mode='sim')
+    gains = {k: v for k, v in nodes['joint_controller_node'].items()
+             if k in ('gain', 'manifold')}
+    ros = RosHarness()
+    ros.add(SimHardwareNode, profile=PROFILE, lockstep=True, time_scale=50.0,
+            lockstep_timeout=2.0, watchdog=30.0)
+    ros.add(JointControllerNode, profile=PROFILE, controller=request.param, rate=0.0, **gains)
+    joints = ros.record_sensor('joint_states', JointState)
+    valves = ros.record('valve_command', Float64MultiArray)
+    ros.wait_for_subscribers('setpoint', Float64)
+    wait_until(lambda: len(joints) > 10 and len(valves) > 5, WALL_TIMEOUT, 'the loop to run')
+    yield ros, joints, valves
+    ros.shutdown()
+
+
+@pytest.mark.timeout(240)
+def test_setpoint_step_of_10_degrees_settles_within_1_degree_in_2_s(joint_stack):
+    """Truth: the setpoint itself; the plant is issue 3's valve + rPAM + encoder simulation."""
+    ros, joints, _ = joint_stack
+    wait_until(lambda: sim_time(joints) > 1.0, WALL_TIMEOUT, 'the joint to rest')
+    t0 = sim_time(joints)
+    start = len(joints)
+    ros.publish('setpoint', Float64(data=STEP))
+    wait_until(lambda: sim_time(joints) >= t0 + SETTLE + 1.0, WALL_TIMEOUT, '3 s simulated')
+    msgs = joints.messages()[start:]
+    t = np.array([stamp_seconds(m.header.stamp) for m in msgs]) - t0
+    angle = np.array([m.position[0] for m in msgs])
+    after = t >= SETTLE
+    assert after.any()
+    np.testing.assert_allclose(angle[after], STEP, atol=BAND)
+
+
+@pytest.mark.timeout(120)
+def test_out_of_range_setpoint_is_refused(joint_stack):
+    """|setpoint| > max_angle and NaN are refused: the joint keeps holding its setpoint 0."""
+    ros, joints, _ = joint_stack
+    ros.publish('setpoint', Float64(data=math.radians(120.0)))
+    ros.publish('setpoint', Float64(data=math.nan))
+    t0 = sim_time(joints)
+    wait_until(lambda: sim_time(joints) >= t0 + 2.0, WALL_TIMEOUT, '2 s simulated')
+    assert abs(joints.last().position[0]) <= BAND
+
+
+@pytest.mark.timeout(120)
+def test_max_duty_is_read_only(joint_stack):
+    ros, _, _ = joint_stack
+    client = ros.probe.create_client(SetParameters, 'joint_controller_node/set_parameters')
+    assert client.wait_for_service(timeout_sec=20.0)
+    future = client.call_async(SetParameters.Request(
+        parameters=[Parameter('max_duty', value=0.5).to_parameter_msg()]))
+    wait_until(future.done, 20.0, 'the set_parameters response')
+    assert not future.result().results[0].successful
