@@ -80,7 +80,7 @@ class ShapeNode(SoftarmNode):
         path = Path()
         path.header.stamp, path.header.frame_id = stamp, frame
         quaternions = _tangent_quaternions(shape.points)
-        path.poses = [self._pose_stamped(stamp, frame, point, q)
+        path.poses = [self._pose_stamped(path.header, None, point, q)
                       for point, q in zip(shape.points, quaternions, strict=True)]
         tip = self._pose_stamped(stamp, frame, shape.tip_position, shape.tip_quaternion)
         self.path_pub.publish(path)
@@ -90,8 +90,12 @@ class ShapeNode(SoftarmNode):
 
     @staticmethod
     def _pose_stamped(stamp, frame, position, quaternion) -> PoseStamped:
+        """A PoseStamped; ``frame`` None means ``stamp`` is a whole Header to share."""
         msg = PoseStamped()
-        msg.header.stamp, msg.header.frame_id = stamp, frame
+        if frame is None:
+            msg.header = stamp
+        else:
+            msg.header.stamp, msg.header.frame_id = stamp, frame
         msg.pose = Pose()
         msg.pose.position = Point(x=float(position[0]), y=float(position[1]),
                                   z=float(position[2]))
