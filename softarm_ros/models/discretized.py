@@ -74,9 +74,11 @@ class ChamberAreaTable:
             raise ValueError('chamber area table: areas must be positive')
         object.__setattr__(self, 'pressures', tuple(float(v) for v in p))
         object.__setattr__(self, 'areas', tuple(float(v) for v in a))
+        object.__setattr__(self, '_p', p)  # arrays for np.interp (not fields)
+        object.__setattr__(self, '_a', a)
 
     def __call__(self, pressure):
-        return np.interp(np.abs(pressure), self.pressures, self.areas)
+        return np.interp(np.abs(pressure), self._p, self._a)
 
     def derivative(self, pressure):
         """d area / d |pressure| [m^2/Pa] (zero where clamped)."""
@@ -142,6 +144,8 @@ class Segment:
     def area(self, pressure):
         """Chamber cross-section [m^2] at gauge pressure ``pressure`` [Pa] (array ok)."""
         p = np.asarray(pressure, dtype=float)
+        if isinstance(self.chamber_area, ChamberAreaTable):
+            return self.chamber_area(p)
         if callable(self.chamber_area):
             return np.asarray(self.chamber_area(np.abs(p)), dtype=float) * np.ones_like(p)
         return np.full_like(p, self.chamber_area)
@@ -356,6 +360,7 @@ class PlanarArm:
             'all_flex': bool(flex.all()),
         }
         layout['flex_length'] = layout['length'][layout['flex_index']]
+        layout['arcs_per_segment'] = np.array([seg.subsegments for seg in segments])
         layout['flex_stiffness'] = layout['stiffness'][layout['flex_index']]
         object.__setattr__(self, '_layout', layout)
 
@@ -437,9 +442,14 @@ class PlanarArm:
         """Eq. 3 per element: (B, S) pressures [Pa] -> (B, E) moments [N m] (0 on links)."""
         lay = self._layout
         out = np.zeros((pressures.shape[0], lay['length'].size))
-        for i, seg in enumerate(self.segments):
-            out[:, lay['segment'] == i] = seg.pressure_moment(pressures[:, i])[:, None]
+        out[:, lay['flex_index']] = self._flex_moments(pressures)
         return out
+
+    def _flex_moments(self, pressures: np.ndarray) -> np.ndarray:
+        """Eq. 3 on the bending arcs only: (B, S) pressures [Pa] -> (B, n) moments [N m]."""
+        per_segment = np.column_stack([seg.pressure_moment(pressures[:, i])
+                                       for i, seg in enumerate(self.segments)])
+        return np.repeat(per_segment, self._layout['arcs_per_segment'], axis=1)
 
     def _pressure_moment_derivatives(self, pressures: np.ndarray) -> np.ndarray:
         """(B, S) -> (B, S) d M_p / d p of each segment [N m / Pa]."""
@@ -533,33 +543,41 @@ class PlanarArm:
         lay = self._layout
         length = lay['length']
         full = theta if lay['all_flex'] else self._full_angles(theta)
-        w4 = np.exp(0.25j * full)  # e^{i a/4}; its powers give every rotation below
+        quarter = 0.25 * full
+        sin_q = np.sin(quarter)
+        w4 = np.empty(full.shape, dtype=complex)  # e^{i a/4}; its powers give every rotation
+        if np.abs(quarter).max() < 1.5:  # |a/4| < pi/2: cos from sin (cheaper than np.cos)
+            w4.real, w4.imag = np.sqrt(1.0 - sin_q * sin_q), sin_q
+        else:
+            w4.real, w4.imag = np.cos(quarter), sin_q
         w2 = w4 * w4
         w1 = w2 * w2
-        turn_end = np.cumprod(w1, axis=1)  # e^{i phi_end}: tangent at each element's end
-        base = turn_end / w1  # e^{i phi}: tangent at each element's base
+        base = np.empty_like(w1)  # e^{i phi}: tangent at each element's base
+        base[:, 0] = 1.0
+        np.cumprod(w1[:, :-1], axis=1, out=base[:, 1:])
         zero = full == 0.0
         any_zero = bool(zero.any())
         inv = 1.0 / (np.where(zero, 1.0, full) if any_zero else full)
-        # arc of length l, angle a: chord = l e^{i phi} (e^{ia} - 1)/(ia)
-        #                                 = l e^{i(phi + a/2)} sin(a/2)/(a/2)
-        sinc2 = 2.0 * w2.imag * inv
-        sinc4 = 4.0 * w4.imag * inv
+        # First half of an arc of length l, angle a (an arc of l/2, a/2):
+        #   (l/2) e^{i(phi + a/4)} sin(a/4)/(a/4); the second half is the first turned by a/2,
+        #   so the chord is half (1 + e^{ia/2}) = l e^{i(phi + a/2)} sin(a/2)/(a/2).
+        coef = (2.0 * length) * sin_q * inv
         if any_zero:
-            sinc2[zero] = 1.0
-            sinc4[zero] = 1.0
-        chord = (length * sinc2) * (base * w2)
-        half = (0.5 * length * sinc4) * (base * w4)  # first half of the arc
-        ends = np.cumsum(chord, axis=1)
-        mid = ends - chord + half  # arc midpoints c_k
+            coef[zero] = np.broadcast_to(0.5 * length, full.shape)[zero]
+        half = coef * (base * w4)
+        second = half * w2
+        ends = np.cumsum(half + second, axis=1)
+        mid = ends - second  # arc midpoints c_k
         lever = ends[:, -1:] - mid  # d_k = r_tip - c_k
-        lever_f = lever if lay['all_flex'] else lever[:, lay['flex_index']]
         fx, fy = f.real, f.imag
         # moment of the dead load about c_k, (d_k x F)_z, added to the eq. 3 pressure moment
-        moment = m_p + (lever_f.real * fy - lever_f.imag * fx)
+        load_moment = lever.real * fy - lever.imag * fx
+        if not lay['all_flex']:
+            load_moment = load_moment[:, lay['flex_index']]
+        moment = m_p + load_moment
         return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': full,
-                'w2': w2, 'base': base, 'turn_end': turn_end, 'inv': inv, 'chord': chord,
-                'ends': ends, 'mid': mid, 'lever': lever_f}
+                'w1': w1, 'w2': w2, 'base': base, 'inv': inv, 'half': half, 'second': second,
+                'ends': ends, 'lever': lever}
 
     def _jacobian_parts(self, eq, f):
         """Semiseparable Jacobian dR/dtheta (R = K rho [N m]) at the state ``eq``.
@@ -571,10 +589,11 @@ class PlanarArm:
         """
         lay = self._layout
         length = lay['length']
-        full, ends, turn_end = eq['full'], eq['ends'], eq['turn_end']
-        h2 = ends - eq['mid']  # second half-chord of each arc
+        full, ends, h2 = eq['full'], eq['ends'], eq['second']  # h2: second half-chord
+        turn_end = eq['base'] * eq['w1']  # e^{i(phi + a)}
+        chord = eq['half'] + h2
         # d chord / d a = l e^{i phi} q'(a), q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a
-        dchord = (length * turn_end - eq['chord']) * eq['inv']
+        dchord = (length * turn_end - chord) * eq['inv']
         # own-shape part of d (second half-chord) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
         dhalf = (0.5 * length * turn_end - h2) * eq['inv']
         small = np.abs(full) < _SMALL_ANGLE
@@ -591,7 +610,7 @@ class PlanarArm:
         if not lay['all_flex']:
             g, dlever = g[:, lay['flex_index']], dlever[:, lay['flex_index']]
         fx, fy = f.real, f.imag
-        lever = eq['lever']
+        lever = eq['lever'] if lay['all_flex'] else eq['lever'][:, lay['flex_index']]
         eq['lower'] = lever.real * fx + lever.imag * fy
         eq['upper'] = g.imag * fx - g.real * fy
         eq['diag'] = lay['flex_stiffness'] - (dlever.real * fy - dlever.imag * fx)
@@ -653,57 +672,73 @@ class PlanarArm:
         no Jacobian) where it lowers the residual, which saves about one Newton iteration
         from the pure-moment start under a moderate load.
         """
-        stiffness = self._layout['flex_stiffness']
+        stiffness, tol = self._layout['flex_stiffness'], self.tolerance
         batch = theta.shape[0]
-        theta = np.array(theta, dtype=float)
-        norm = np.empty(batch)
         iterations = np.zeros(batch, dtype=int)
         # states own their arrays: the working theta below is updated in place
-        eq = self._equilibrium(theta.copy(), m_p, fc)
-        norm[:] = np.max(np.abs(eq['rho']), axis=1)
-        act = np.flatnonzero(norm > self.tolerance)
-        if picard and act.size:
-            sub = eq if act.size == batch else _take(eq, act)
-            trial = self._equilibrium(sub['theta'] - sub['rho'], m_p[act], fc[act])
-            trial_norm = np.max(np.abs(trial['rho']), axis=1)
-            better = trial_norm < norm[act]
-            theta[act[better]] = trial['theta'][better]
-            norm[act[better]] = trial_norm[better]
-            if better.all() and act.size == batch:
-                eq = trial
+        eq = self._equilibrium(np.array(theta, dtype=float), m_p, fc)
+        theta = eq['theta'].copy()
+        norm = np.abs(eq['rho']).max(axis=1)
+        if picard and norm.max() > tol:
+            trial = self._equilibrium(theta - eq['rho'], m_p, fc)
+            trial_norm = np.abs(trial['rho']).max(axis=1)
+            better = trial_norm < norm
+            if better.all():
+                eq, norm = trial, trial_norm
+                theta = trial['theta'].copy()
             elif better.any():
+                theta[better] = trial['theta'][better]
+                norm[better] = trial_norm[better]
                 eq = self._equilibrium(theta.copy(), m_p, fc)
-            act = np.flatnonzero(norm > self.tolerance)
-        eq_act = _take(eq, act) if act.size < batch else eq
+        act = np.flatnonzero(norm > tol)
+        everyone = act.size == batch  # no fancy indexing while every row is active
+        eq_act = eq if everyone else _take(eq, act)
         final = eq  # a state covering every row, valid while no row has moved since
+        ends = eq['ends'].copy()  # backbone of every row, updated as rows move
         for _ in range(self.max_iterations):
             if act.size == 0:
                 break
-            iterations[act] += 1
-            f_act, m_act, base_norm = fc[act], m_p[act], norm[act]
+            if everyone:
+                f_act, m_act, base_norm = fc, m_p, norm
+                iterations += 1
+            else:
+                f_act, m_act, base_norm = fc[act], m_p[act], norm[act]
+                iterations[act] += 1
             self._jacobian_parts(eq_act, f_act)
             delta = self._newton_step(eq_act, eq_act['rho'] * stiffness)
             start = eq_act['theta']
             trial = self._equilibrium(start - delta, m_act, f_act)
-            trial_norm = np.max(np.abs(trial['rho']), axis=1)
-            step = np.ones(act.size)
-            for _ in range(30):  # backtracking where the residual did not decrease
-                worse = ~(trial_norm < base_norm) & (step > 1e-6)
-                if not np.any(worse):
-                    break
-                step = np.where(worse, 0.5 * step, step)
-                trial = self._equilibrium(start - step[:, None] * delta, m_act, f_act)
-                trial_norm = np.max(np.abs(trial['rho']), axis=1)
+            trial_norm = np.abs(trial['rho']).max(axis=1)
             improved = trial_norm < base_norm
-            theta[act] = trial['theta']
-            norm[act] = trial_norm
-            final = trial if act.size == batch else None
+            if not improved.all():  # backtracking where the residual did not decrease
+                step = np.ones(act.size)
+                for _ in range(30):
+                    worse = ~(trial_norm < base_norm) & (step > 1e-6)
+                    if not worse.any():
+                        break
+                    step = np.where(worse, 0.5 * step, step)
+                    trial = self._equilibrium(start - step[:, None] * delta, m_act, f_act)
+                    trial_norm = np.abs(trial['rho']).max(axis=1)
+                improved = trial_norm < base_norm
+            if everyone:
+                theta[:], norm[:], ends[:] = trial['theta'], trial_norm, trial['ends']
+                final = trial
+            else:
+                theta[act], norm[act], ends[act] = trial['theta'], trial_norm, trial['ends']
+                final = None
             # rows that converged leave; rows that cannot improve are left to continuation
-            keep = improved & (trial_norm > self.tolerance)
-            eq_act = trial if keep.all() else _take(trial, np.flatnonzero(keep))
-            act = act[keep]
-        if final is None:
-            final = self._equilibrium(theta.copy(), m_p, fc)
+            keep = improved & (trial_norm > tol)
+            if not keep.any():
+                break
+            if keep.all():
+                eq_act = trial
+            else:
+                eq_act = _take(trial, np.flatnonzero(keep))
+                act = act[keep]
+                everyone = False
+        if final is None:  # only what the shapes need; _solve_exact completes it if asked
+            full = theta if self._layout['all_flex'] else self._full_angles(theta)
+            final = {'theta': theta, 'full': full, 'ends': ends}
         return theta, final, norm, iterations
 
     def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
@@ -717,10 +752,9 @@ class PlanarArm:
         lay = self._layout
         idx = lay['flex_index']
         batch = p.shape[0]
-        fc = np.broadcast_to(f, (batch, 2))
-        fc = (fc[:, 0] + 1j * fc[:, 1])[:, None]
+        fc = (f[:, :1] + 1j * f[:, 1:]) * np.ones((batch, 1))  # (B, 1) complex force
         stiffness = lay['flex_stiffness']
-        m_p = self.pressure_moments(p)[:, idx]
+        m_p = self._flex_moments(p)
         theta = m_p / stiffness if theta0 is None else theta0
         theta, eq, norm, iterations = self._newton(theta, m_p, fc, picard=theta0 is None)
         for steps in (8, 32):
@@ -732,20 +766,24 @@ class PlanarArm:
                 sub_theta, sub_eq, sub_norm, sub_it = self._newton(
                     sub_theta, m_p[failed], fraction * fc[failed])
                 iterations[failed] += sub_it
-            for key, value in sub_eq.items():
-                if key in eq:
-                    eq[key][failed] = value
+            ends = eq['ends'].copy()
+            ends[failed] = sub_eq['ends']
             theta[failed], norm[failed] = sub_theta, sub_norm
+            full = theta if lay['all_flex'] else self._full_angles(theta)
+            eq = {'theta': theta, 'full': full, 'ends': ends}
         success = np.isfinite(norm) & (norm <= self.tolerance)
         full, ends = eq['full'], eq['ends']
         points = np.zeros((batch, full.shape[1] + 1, 2))
         points[:, 1:, 0], points[:, 1:, 1] = ends.real, ends.imag
-        tip = np.column_stack([ends[:, -1].real, ends[:, -1].imag, full.sum(axis=1)])
+        tip = np.empty((batch, 3))
+        tip[:, 0], tip[:, 1], tip[:, 2] = ends[:, -1].real, ends[:, -1].imag, full.sum(axis=1)
         shapes = ArmShapes(points=points, tip=tip, angles=full, success=success,
                            iterations=iterations, residual=norm, method='exact')
         if not with_jacobian:
             return shapes, None
         # implicit function theorem: dR/dp_s = -dM_p/dp_s on the arcs of segment s
+        if 'lever' not in eq:
+            eq = self._equilibrium(theta.copy(), m_p, fc)
         self._jacobian_parts(eq, fc)
         dmdp = self._pressure_moment_derivatives(p)  # (B, S)
         seg = lay['segment'][idx]
@@ -819,17 +857,21 @@ class PlanarArm:
         theta, tip_angle = local_kinematics(force_angle)
         error = np.where(loaded, tip_angle - force_angle, 0.0)
         iterations = np.zeros(batch, dtype=int)
+        # The paper does not give Alpha; it starts at paper_relaxation and is halved for a row
+        # whenever its |Error| grows (heavy loads make the plain update oscillate).
+        alpha = np.full(batch, self.paper_relaxation)
         for _ in range(self.max_iterations):
             active = np.abs(error) > self.paper_tolerance
             if not np.any(active):
                 break
             iterations += active
-            force_angle = np.where(active, force_angle + self.paper_relaxation * error,
-                                   force_angle)
+            force_angle = np.where(active, force_angle + alpha * error, force_angle)
             new_theta, new_tip = local_kinematics(force_angle)
             theta = np.where(active[:, None], new_theta, theta)
             tip_angle = np.where(active, new_tip, tip_angle)
-            error = np.where(loaded, tip_angle - force_angle, 0.0)
+            new_error = np.where(loaded, tip_angle - force_angle, 0.0)
+            alpha = np.where(active & (np.abs(new_error) > np.abs(error)), 0.5 * alpha, alpha)
+            error = new_error
         points = self._points(theta)
         tip = np.column_stack([points[:, -1, 0], points[:, -1, 1], theta.sum(axis=1)])
         success = np.abs(error) <= self.paper_tolerance
