@@ -22,8 +22,9 @@ Readings (docs/models.md, "Paper 004"):
   leave the plane at alpha = 0).
 * Regulariser: eq. 7 has one solution manifold, so we take the smallest joint rotation,
   min 1/2 |q|^2 subject to P123(q) = P143(q), |q_k| <= pi/2, solved through its first-order
-  (KKT) conditions with ``scipy.optimize.root`` from the previous solution (SLSQP fallback).
-  The minimiser is unique near the flat state and varies continuously with phi.
+  (KKT) conditions by Newton's method with analytic Jacobians and Hessians, warm-started from
+  the previous solution; ``scipy.optimize.root`` (hybr) and SLSQP with the bounds are the
+  fallbacks. The minimiser is unique near the flat state and varies continuously with phi.
 * Corners: with only the paper's eight twists (``corners='paper'``) joints 1, 2, 4 stay rigid
   right angles and joint 3 is a ball joint; then bending edge 2 or edge 3 alone cannot close
   (the chord of the bent edge is shorter than L but must span L). The default
@@ -96,19 +97,6 @@ def _cross_last(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def _rotations(axis: int, angles: np.ndarray) -> np.ndarray:
-    """Batch of rotation matrices (len(angles), 3, 3) about x (0), y (1) or z (2)."""
-    c, s = np.cos(angles), np.sin(angles)
-    out = np.zeros((len(angles), 3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    out[:, axis, axis] = 1.0
-    out[:, i, i] = c
-    out[:, j, j] = c
-    out[:, i, j] = -s
-    out[:, j, i] = s
-    return out
-
-
 def _turn(R: tuple, axis: int, angle: float) -> tuple:
     """Columns of R @ R_axis(angle) for R given as a tuple of its three column 3-tuples."""
     c, s = math.cos(angle), math.sin(angle)
@@ -145,7 +133,7 @@ def arc_points(edge_length: float, phi, xi: np.ndarray) -> np.ndarray:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PlanarShape:
     """One shape estimate of the module; arrays in metres in the module frame (joint 1).
 
