@@ -54,6 +54,7 @@ feedforward:                   # eq. 24, from: softarm calibrate feedforward --c
 # ---- Node suite (issue 6): the board, the simulated bench and bringup ----------------------
 hardware:                      # the valve board (keys as in config/valve_board.yaml)
   valves: 2                    # [rpam_1, rpam_2]
+  sensors: 2                   # one pressure sensor per chamber
   encoders: 1                  # the joint's AMT203
   max_pressure: 150.0e+3       # Pa gauge per chamber, above the 138 kPa supply: never trips
   max_duty: 1.0                # highest PWM duty on either valve (0..1)

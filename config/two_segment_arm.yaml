@@ -40,6 +40,7 @@ pneumatics:                      # softarm_ros.sim.pneumatics.PneumaticParams, e
 
 hardware:                        # the valve board (keys as in config/valve_board.yaml)
   valves: 4                      # [seg1_A, seg1_B, seg2_A, seg2_B]
+  sensors: 4                     # one pressure sensor per chamber
   max_pressure: 70.0e+3          # Pa gauge per chamber: above it the chamber vents
   max_duty: 1.0                  # highest PWM duty the controllers may command (0..1)
   watchdog: 0.5                  # s without a valve command -> every valve vents

@@ -92,3 +92,51 @@ def test_sigint_vents_and_exits_cleanly():
     assert seen, log
     np.testing.assert_array_equal([float(v) for v in seen.group(1).split(',')], 0.0)
     np.testing.assert_array_equal(valves.last().data, 0.0)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_bringup_on_the_simulated_board_over_a_pty_vents_on_sigint(tmp_path):
+    """--port: serial_bridge_node replaces the simulator; the board (simulated Arduino on a
+    real pseudo-terminal) sees duties while a goal is held and all-vent after SIGINT."""
+    link = tmp_path / 'ttySOFTARM'
+    board = subprocess.Popen(
+        [sys.executable, '-m', 'softarm_ros.cli', 'sim', 'arduino', '--config',
+         'two_segment_arm', '--link', str(link), '--events'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ros = RosHarness()
+    pressures = ros.record('pressure', Float64MultiArray)
+    proc = None
+    try:
+        wait_until(link.exists, WALL_TIMEOUT, 'the simulated board')
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'softarm_ros.cli', 'bringup', 'two_segment_arm', '--port',
+             str(link)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        ros.wait_for_subscribers('tip_goal', PointStamped, timeout=WALL_TIMEOUT)
+        goal = PointStamped()
+        goal.header.frame_id = 'softarm_base'
+        goal.point.x, goal.point.y = 0.1245, -0.0592  # model tip at (20, -20) kPa
+        ros.publish('tip_goal', goal)
+        wait_until(lambda: pressures.last() is not None and max(pressures.last().data) > 10e3,
+                   WALL_TIMEOUT, 'a chamber pressure above 10 kPa')
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=WALL_TIMEOUT)
+        board.send_signal(signal.SIGINT)
+        events, _ = board.communicate(timeout=WALL_TIMEOUT)
+    finally:
+        for child in (proc, board):
+            if child is not None and child.poll() is None:
+                child.kill()
+                child.communicate()
+        ros.shutdown()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in out + err
+    import json
+
+    log = [json.loads(line) for line in events.splitlines() if line.startswith('{')]
+    duties = [e['duties'] for e in log if e['event'] == 'duties']
+    assert any(max(d) > 0.05 for d in duties)
+    vents = [i for i, e in enumerate(log) if e['event'] == 'vent' and e['reason'] == 'host']
+    assert vents, 'the board was never told to vent'
+    later = [e['duties'] for e in log[vents[-1]:] if e['event'] == 'duties']
+    assert all(max(d) == 0.0 for d in later)

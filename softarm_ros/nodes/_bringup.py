@@ -30,15 +30,43 @@ VENT_SPIN = 0.5  # s of spinning after the vent commands so the hardware sees th
 
 
 def node_class(name: str):
-    """The node class of ``softarm_ros.nodes.<name>`` (its module-level ``NODE``)."""
+    """The node class of ``softarm_ros.nodes.<name>``: its ``NODE``, or its one Node subclass.
+
+    Returns ``(class, module)``.
+    """
     try:
         module = importlib.import_module(f'softarm_ros.nodes.{name}')
     except ModuleNotFoundError as exc:
         raise ProfileError(f'bringup: no node named "{name}" in softarm_ros.nodes') from exc
     cls = getattr(module, 'NODE', None)
     if cls is None:
-        raise ProfileError(f'bringup: softarm_ros.nodes.{name} defines no NODE class')
-    return cls
+        from rclpy.node import Node
+
+        candidates = [v for v in vars(module).values() if isinstance(v, type)
+                      and issubclass(v, Node) and v.__module__ == module.__name__]
+        if len(candidates) != 1:
+            raise ProfileError(f'bringup: softarm_ros.nodes.{name} defines no NODE class')
+        cls = candidates[0]
+    return cls, module
+
+
+def _construct(cls, module, namespace: str, params: dict, context):
+    """Build one node: SoftarmNode subclasses take ``overrides``; any other rclpy node gets
+    ``parameter_overrides`` (e.g. serial_bridge_node) and, if its module has ``autostart``,
+    is configured and activated (a lifecycle node)."""
+    from rclpy.parameter import Parameter
+
+    from softarm_ros.nodes._common import SoftarmNode
+
+    if issubclass(cls, SoftarmNode):
+        return cls(namespace=namespace, overrides=params, context=context)
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    node = cls(namespace=namespace, context=context, parameter_overrides=overrides)
+    start = getattr(module, 'autostart', None)
+    if callable(start) and node.get_parameter('autostart').value and not start(node):
+        node.destroy_node()
+        raise RuntimeError(f'bringup: {node.get_name()} could not configure/activate')
+    return node
 
 
 def plan(profile: Mapping[str, Any], mode: str = 'profile', port: str | None = None,
@@ -93,8 +121,7 @@ class Bringup:
         self.nodes: dict[str, Any] = {}
         try:
             for name, params in self.plan.items():
-                node = classes[name](namespace=self.namespace, overrides=params,
-                                     context=self.context)
+                node = _construct(*classes[name], self.namespace, params, self.context)
                 self.nodes[name] = node
                 self.executor.add_node(node)
         except Exception:
@@ -127,6 +154,10 @@ class Bringup:
         stop_executor(self.executor)
         # Hardware last: the controllers' final vent is already on the wire.
         for name in sorted(self.nodes, key=lambda n: n in HARDWARE_NODES):
-            self.nodes[name].destroy_node()
+            node = self.nodes[name]
+            close = getattr(node, 'close', None)
+            if name == 'serial_bridge_node' and callable(close):
+                close()  # vents the board and closes the port
+            node.destroy_node()
         self.nodes = {}
         rclpy.try_shutdown(context=self.context)
