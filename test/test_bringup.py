@@ -140,3 +140,49 @@ def test_bringup_on_the_simulated_board_over_a_pty_vents_on_sigint(tmp_path):
     assert vents, 'the board was never told to vent'
     later = [e['duties'] for e in log[vents[-1]:] if e['event'] == 'duties']
     assert all(max(d) == 0.0 for d in later)
+
+
+def test_launch_files_and_rviz_config_are_well_formed():
+    """The launch files parse and the RViz config shows the node suite's topics."""
+    import ast
+    from pathlib import Path
+
+    import yaml
+
+    root = Path(__file__).resolve().parent.parent
+    for path in (root / 'launch').glob('*.launch.py'):
+        tree = ast.parse(path.read_text())
+        assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
+                   for n in tree.body), path
+    rviz = yaml.safe_load((root / 'config' / 'softarm.rviz').read_text())
+    topics = {d['Topic']['Value'] for d in rviz['Visualization Manager']['Displays']
+              if 'Topic' in d}
+    assert {'/softarm/shape', '/softarm/shape_markers', '/softarm/tip_pose'} <= topics
+    assert rviz['Visualization Manager']['Global Options']['Fixed Frame'] == 'softarm_base'
+
+
+def _declared_nodes() -> list[str]:
+    import re
+    from pathlib import Path
+
+    setup = (Path(__file__).resolve().parent.parent / 'setup.py').read_text()
+    return re.findall(r"^\s+'(\w+_node)',$", setup, flags=re.M)
+
+
+def _narma_missing() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec('softarm_ros.nodes.narma_controller_node') is None
+
+
+@pytest.mark.parametrize('name', [
+    pytest.param(n, marks=pytest.mark.xfail(
+        n == 'narma_controller_node' and _narma_missing(), strict=True,
+        reason='narma_controller_node needs the NARMA-L2 controller of issue 4 (not landed)'))
+    for n in _declared_nodes()])
+def test_every_declared_node_executable_exists(name):
+    """setup.py's NODES: each is softarm_ros/nodes/<name>.py with a main()."""
+    import importlib
+
+    module = importlib.import_module(f'softarm_ros.nodes.{name}')
+    assert callable(module.main), name
