@@ -167,7 +167,7 @@ def _jitter(rate: float, with_controller: bool, duration: float,
 def run(quick: bool) -> list[dict]:
     from softarm_ros.nodes._common import ensure_network_env
 
-    ensure_network_env()
+    ensure_network_env(private_domain=True)
     samples = 100 if quick else 1000
     rows = []
     for kind in ('multi-threaded', 'single-threaded', 'events'):

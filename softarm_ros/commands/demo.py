@@ -49,7 +49,7 @@ def run_stack_demo(args) -> int:
 
     from softarm_ros.nodes._common import ensure_network_env
 
-    ensure_network_env()
+    ensure_network_env(private_domain=True)
     from softarm_ros.arm_demo import demo_targets
     from softarm_ros.models.discretized import PlanarArm, arm_operating_point
     from softarm_ros.nodes._stack_demo import plot_stack_demo, run_arm_stack
