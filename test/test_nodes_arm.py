@@ -218,3 +218,16 @@ def test_parameter_validation_refuses_bad_values_and_accepts_good_ones(stack):
     assert not set_one('tolerance', 1.0).successful  # above the 0.05 m range
     assert not set_one('workspace', [0.2, 0.1, -0.1, 0.1]).successful  # x_min > x_max
     assert set_one('tolerance', 2e-3).successful
+
+
+@pytest.mark.timeout(300)
+def test_unreachable_goal_inside_the_workspace_is_reported_and_not_published(stack):
+    """(0.05, 0) m lies in the goal box but 75 mm from anything the loaded arm reaches."""
+    ros, rec = stack
+    n_setpoints = len(rec['setpoint'])
+    ros.publish('tip_goal', goal_msg(0.05, 0.0))
+    wait_until(lambda: any('unreachable' in s.message for s in ik_statuses(rec)),
+               WALL_TIMEOUT, 'an unreachable-goal diagnostic')
+    status = [s for s in ik_statuses(rec) if 'unreachable' in s.message][-1]
+    assert status.level == status.ERROR
+    assert len(rec['setpoint']) == n_setpoints

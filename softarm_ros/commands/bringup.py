@@ -19,6 +19,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='simulated bench (sim_hardware_node)')
     mode.add_argument('--port', metavar='DEV',
                       help='real board on serial port DEV (serial_bridge_node)')
+    parser.add_argument('--executor', choices=('multi-threaded', 'events'),
+                        default='multi-threaded',
+                        help='multi-threaded (default) or the single-threaded EventsExecutor, '
+                             'whose timers hold their rate far better (docs/benchmarks.md)')
     parser.add_argument('--time-scale', type=float, default=None, metavar='X',
                         help='with --sim: simulated seconds per wall second (default: profile)')
 
@@ -45,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        stack = Bringup(profile, mode=mode, port=args.port, extra=extra)
+        stack = Bringup(profile, mode=mode, port=args.port, extra=extra,
+                        executor=args.executor)
         logger = next(iter(stack.nodes.values())).get_logger()
         logger.info(f'bringup {profile.get("_path")}: {", ".join(stack.nodes)} in '
                     f'{stack.namespace}; network ROS_AUTOMATIC_DISCOVERY_RANGE='

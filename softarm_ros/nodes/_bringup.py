@@ -27,6 +27,9 @@ from softarm_ros.profile import ProfileError, section
 
 HARDWARE_NODES = ('sim_hardware_node', 'serial_bridge_node')
 VENT_SPIN = 0.5  # s of spinning after the vent commands so the hardware sees them
+# multi-threaded: callbacks in parallel (a slow IK solve does not stall the pressure loop);
+# events: rclpy.experimental.EventsExecutor, one thread, far steadier timers (docs/benchmarks.md)
+EXECUTORS = ('multi-threaded', 'events')
 
 
 def node_class(name: str):
@@ -100,16 +103,20 @@ def plan(profile: Mapping[str, Any], mode: str = 'profile', port: str | None = N
 
 
 class Bringup:
-    """Every node of a plan in one context, spun by one MultiThreadedExecutor."""
+    """Every node of a plan in one context, spun by one executor (multi-threaded by default)."""
 
     def __init__(self, profile: Mapping[str, Any], mode: str = 'profile',
                  port: str | None = None, extra: Mapping[str, Mapping[str, Any]] | None = None,
-                 args: list[str] | None = None, threads: int = 4) -> None:
+                 args: list[str] | None = None, threads: int = 4,
+                 executor: str = 'multi-threaded') -> None:
         ensure_network_env()
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import MultiThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
+
+        if executor not in EXECUTORS:
+            raise ValueError(f'executor must be one of {EXECUTORS}, got {executor!r}')
 
         self.namespace, self.plan = plan(profile, mode, port, extra)
         classes = {name: node_class(name) for name in self.plan}  # fail before rclpy.init
@@ -117,7 +124,12 @@ class Bringup:
         # Our own SIGINT handling: rclpy's would shut the context down before we can vent.
         rclpy.init(args=args, context=self.context,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
+        if executor == 'events':
+            from rclpy.experimental import EventsExecutor
+
+            self.executor = EventsExecutor(context=self.context)
+        else:
+            self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
         self.nodes: dict[str, Any] = {}
         try:
             for name, params in self.plan.items():
