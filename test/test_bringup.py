@@ -186,3 +186,29 @@ def test_every_declared_node_executable_exists(name):
 
     module = importlib.import_module(f'softarm_ros.nodes.{name}')
     assert callable(module.main), name
+
+
+@pytest.mark.timeout(120)
+def test_a_standalone_controller_node_vents_on_sigint():
+    """``pressure_controller_node`` run alone (console script path): Ctrl-C publishes all-vent
+    and exits 0 without a traceback."""
+    ros = RosHarness()
+    valves = ros.record('valve_command', Float64MultiArray)
+    proc = subprocess.Popen([sys.executable, '-m', 'softarm_ros.nodes.pressure_controller_node'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        ros.wait_for_subscribers('pressure_setpoint', Float64MultiArray, timeout=WALL_TIMEOUT)
+        ros.publish('pressure_setpoint', Float64MultiArray(data=[30e3, 0.0, 10e3, 0.0]))
+        reading = Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0])
+        wait_until(lambda: (ros.publish('pressure', reading) or True) and any(
+            max(m.data) > 0.0 for m in valves.messages()), WALL_TIMEOUT, 'a non-zero duty')
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=WALL_TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        ros.shutdown()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in out + err
+    np.testing.assert_array_equal(valves.last().data, 0.0)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -50,6 +51,7 @@ OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 
+VENT_SPIN = 0.3  # s spun after a node's vent() on Ctrl-C, so its all-vent command goes out
 NETWORK_DEFAULTS = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42'}
 
 
@@ -75,20 +77,40 @@ def ensure_network_env(environ: dict | None = None, private_domain: bool = False
 
 def run_node(node_class: Callable[..., Node], args: Sequence[str] | None = None,
              **node_kwargs: Any) -> int:
-    """Run one node until Ctrl-C or an external shutdown (Jazzy template); return 0.
+    """Run one node until Ctrl-C / SIGTERM or an external shutdown (Jazzy template); return 0.
 
     The node is constructed before ``try`` so that a constructor error (bad parameter) surfaces
-    as such; on the way out the node is destroyed (its ``destroy_node`` may vent hardware) and
-    the context shut down.
+    as such. rclpy's own signal handler is off so that on Ctrl-C the context is still valid:
+    a node with a ``vent()`` method (the controllers) publishes its all-vent command and is
+    spun briefly so it goes out; then the node is destroyed and the context shut down.
     """
+    import signal
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
     ensure_network_env()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+
+    def interrupt(signum, frame):  # noqa: ARG001 - SIGTERM behaves like Ctrl-C
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupt)
     node = node_class(**node_kwargs)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        vent = getattr(node, 'vent', None)
+        if callable(vent) and rclpy.ok():
+            vent()
+            deadline = time.monotonic() + VENT_SPIN
+            while time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
