@@ -47,10 +47,16 @@ class Recorder:
 class RosHarness:
     """Start nodes in-process; record topics; publish; wait with timeouts."""
 
-    def __init__(self, threads: int = 4) -> None:
+    def __init__(self, threads: int = 4, executor: str = 'multi-threaded') -> None:
         self.context = Context()
         rclpy.init(context=self.context)
-        self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
+        if executor == 'events':
+            # One thread, timers that hold their rate on a loaded machine (docs/benchmarks.md).
+            from rclpy.experimental import EventsExecutor
+
+            self.executor = EventsExecutor(context=self.context)
+        else:
+            self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
         self.probe = Node('probe', namespace=NAMESPACE, context=self.context)
         self.executor.add_node(self.probe)
         self.nodes: list[Node] = []

@@ -22,7 +22,7 @@ from softarm_ros.nodes.shape_node import ShapeNode
 from softarm_ros.profile import load_profile
 
 RATE = 30.0  # Hz, shape_node's default rate (paper 004: shape estimate at 30 Hz)
-WINDOW = 3.0  # s of wall time counted
+WINDOW = 4.0  # s of wall time counted
 PRESSURES = {
     'two_segment_arm': [20e3, 0.0, 0.0, 10e3],
     'timoshenko_segment': [80e3, 20e3, 0.0],
@@ -30,24 +30,40 @@ PRESSURES = {
 }
 
 
-@pytest.fixture(params=sorted(PRESSURES))
-def shape_stack(request):
-    profile = request.param
-    ros = RosHarness()
+def _stack(profile: str, content: bool):
+    # EventsExecutor: the rclpy MultiThreadedExecutor does not hold timer rates on a loaded
+    # 2-core machine (docs/benchmarks.md, Node suite); `softarm bringup --executor events`.
+    ros = RosHarness(executor='events')
     ros.add(ShapeNode, profile=profile, rate=RATE)
     publisher = ros.probe.create_publisher(Float64MultiArray, 'pressure', SENSOR_QOS)
     reading = Float64MultiArray(data=[float(v) for v in PRESSURES[profile]])
-    ros.probe.create_timer(0.02, lambda: publisher.publish(reading))
-    rec = {'tip': ros.record('tip_pose', PoseStamped), 'shape': ros.record('shape', Path),
-           'markers': ros.record('shape_markers', MarkerArray)}
+    ros.probe.create_timer(0.1, lambda: publisher.publish(reading))  # 10 Hz: latest is used
+    rec = {'tip': ros.record('tip_pose', PoseStamped)}
+    if content:  # decoding Paths and MarkerArrays in Python costs the probe more than the node
+        rec.update(shape=ros.record('shape', Path), markers=ros.record('shape_markers',
+                                                                       MarkerArray))
     wait_until(lambda: len(rec['tip']) > 5, 60.0, f'shape_node to publish for {profile}')
-    yield profile, ros, rec
+    return ros, rec
+
+
+@pytest.fixture(params=sorted(PRESSURES))
+def rate_stack(request):
+    ros, rec = _stack(request.param, content=False)
+    yield request.param, ros, rec
+    ros.shutdown()
+
+
+@pytest.fixture(params=sorted(PRESSURES))
+def shape_stack(request):
+    ros, rec = _stack(request.param, content=True)
+    wait_until(lambda: len(rec['shape']) and len(rec['markers']), 60.0, 'shape and markers')
+    yield request.param, ros, rec
     ros.shutdown()
 
 
 @pytest.mark.timeout(120)
-def test_shape_node_publishes_at_its_configured_rate(shape_stack):
-    profile, _, rec = shape_stack
+def test_shape_node_publishes_at_its_configured_rate(rate_stack):
+    profile, _, rec = rate_stack
     start_count, start = len(rec['tip']), time.monotonic()
     time.sleep(WINDOW)
     rate = (len(rec['tip']) - start_count) / (time.monotonic() - start)
