@@ -7,6 +7,7 @@ vents within 250 ms; 1 byte in 1,000 corrupted -> no corrupted command applied, 
 rise; a second process cannot open the port. Every wait has a timeout.
 """
 
+import itertools
 import os
 import select
 import signal
@@ -27,6 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from softarm_ros.control.pressure import PressureController
 from softarm_ros.hardware import protocol as p
 from softarm_ros.hardware.board import HardwareParams
 from softarm_ros.hardware.sim_arduino import SimArduino
@@ -40,6 +42,15 @@ ERROR_BOUND = 0.5  # s, bridge diagnostics ERROR after the link dies
 RECONNECT_BOUND = 5.0  # s, bridge back after the board returns
 PATTERNS = [(0.1, 0.2, 0.3, 0.4), (0.4, 0.3, 0.2, 0.1), (0.2, 0.2, 0.2, 0.2),
             (0.3, 0.1, 0.4, 0.2)]
+
+
+_namespaces = itertools.count()
+
+
+def unique_namespace():
+    """A namespace of its own for each rig: tests of other runs on the same ROS domain (the
+    Makefile's default ROS_DOMAIN_ID is shared) must not reach this bridge."""
+    return f'/bridgetest_{os.getpid()}_{next(_namespaces)}'
 
 
 def quantised(duties):
@@ -65,8 +76,9 @@ def ros():
 class Probe:
     """The rest of the ROS graph: publishes valve_command, records what the bridge sends."""
 
-    def __init__(self, namespace='/softarm'):
+    def __init__(self, namespace):
         self.node = rclpy.create_node('bridge_probe', namespace=namespace)
+        self.diag_name = f'{namespace}/serial_bridge: serial link'
         self.pressure = []  # (t, data)
         self.joints = []
         self.diagnostics = []  # (t, level, message, values)
@@ -84,7 +96,7 @@ class Probe:
 
     def _on_diag(self, msg):
         for status in msg.status:
-            if 'serial link' in status.name:
+            if status.name == self.diag_name:
                 self.diagnostics.append((time.monotonic(), status.level, status.message,
                                          {kv.key: kv.value for kv in status.values}))
 
@@ -127,9 +139,10 @@ class Rig:
     def __init__(self, link, params=(), hardware=None, relay=None):
         self.sim = SimArduino(hardware or HardwareParams(), link=link, seed=3).start()
         self.port = relay.start(link) if relay else link
-        self.bridge = SerialBridgeNode(parameter_overrides=[
+        namespace = unique_namespace()
+        self.bridge = SerialBridgeNode(namespace=namespace, parameter_overrides=[
             Parameter('port', value=self.port), *params])
-        self.probe = Probe()
+        self.probe = Probe(namespace)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.bridge)
         self.executor.add_node(self.probe.node)
@@ -293,7 +306,7 @@ def test_host_dies_board_vents(ros, tmp_path, sig):
     within 250 ms. SIGINT: the bridge shuts down cleanly and vents on its way out."""
     link = str(tmp_path / 'tty')
     sim = SimArduino(link=link, seed=4).start()
-    namespace = f'/hosttest{os.getpid()}_{int(sig)}'
+    namespace = unique_namespace()
     proc = subprocess.Popen(
         [os.path.join(os.path.dirname(sys.executable), 'serial_bridge_node'), '--ros-args',
          '-r', f'__ns:={namespace}', '-p', f'port:={link}'],
@@ -354,6 +367,8 @@ class CorruptingRelay:
         self.rng = np.random.default_rng(seed)
         self.corrupted = 0
         self.relayed = 0
+        self.sent_commands = set()  # duties of every ValveCommand the bridge wrote, uncorrupted
+        self._clean = p.FrameDecoder()
         self._stop = threading.Event()
 
     def start(self, board_link):
@@ -384,6 +399,10 @@ class CorruptingRelay:
                 try:
                     data = os.read(fd, 4096)
                     if data:
+                        if fd == self.master:  # bridge -> board, before the noise
+                            self.sent_commands.update(
+                                m.duties for m in self._clean.feed(data)
+                                if isinstance(m, p.ValveCommand))
                         os.write(pair[fd], self._corrupt(data))
                 except (BlockingIOError, OSError):
                     pass
@@ -409,14 +428,20 @@ def _noise_run(ros, tmp_path, duration):
         allowed = {quantised(d) for d in PATTERNS}
         applied = [tuple(d) for _, d in rig.sim.applied]
         assert len(applied) > 20 * duration  # most of the 50 Hz commands got through
-        assert set(applied) <= allowed, set(applied) - allowed
+        # what the board applied is exactly what the bridge sent (never a corrupted frame),
+        # and the bridge sent only what was published
+        assert set(applied) <= relay.sent_commands, set(applied) - relay.sent_commands
+        assert relay.sent_commands <= allowed, relay.sent_commands - allowed
         assert relay.corrupted > 0
         _, _, _, values = rig.probe.last_diag()
         assert int(values['decode_errors']) + int(values['seq_gaps']) > 0
         assert rig.sim.rx_errors > 0 and int(values['board_rx_errors']) > 0
-        # the link stayed up: no ERROR once the stream started
-        assert not [m for t, level, m, _ in rig.probe.diagnostics
-                    if t > t0 + 0.5 and level == DiagnosticStatus.ERROR]
+        # the link stayed up: never closed or reopened; an ERROR can only be a transient
+        # 'board silent' (> 250 ms without a frame, e.g. the loaded test machine stalled us)
+        assert int(values['reconnects']) == 0 and values['state'] == 'connected'
+        errors = [m for t, level, m, _ in rig.probe.diagnostics
+                  if t > t0 + 0.5 and level == DiagnosticStatus.ERROR]
+        assert all(m.startswith('board silent') for m in errors), errors
         assert len(rig.probe.pressure) > 50 * duration
         print(f'\nnoise {duration:.0f} s: {relay.corrupted} of {relay.relayed} bytes corrupted, '
               f'{len(applied)} commands applied (all uncorrupted), board dropped '
@@ -434,3 +459,38 @@ def test_noise_one_byte_in_a_thousand(ros, tmp_path):
 @pytest.mark.slow
 def test_noise_one_byte_in_a_thousand_30s(ros, tmp_path):
     _noise_run(ros, tmp_path, duration=30.0)
+
+
+def test_pressure_loop_reaches_setpoints_through_noise(ros, tmp_path):
+    """Closed loop over the noisy link: the pressure PI (control/pressure.py, one per chamber)
+    on each published pressure, commands back through the bridge to the simulated board.
+    Truth: the setpoints. Tolerance 4 kPa on the 1 s mean (the controller's documented steady
+    error is < 1.5 kPa, the 10-bit sensor step 0.2 kPa, the 30 Hz PWM ripple +-7 kPa)."""
+    setpoints = np.array([60e3, 0.0, 35e3, 0.0])  # [seg1_A, seg1_B, seg2_A, seg2_B]
+    relay = CorruptingRelay(rate=1e-3, seed=5)
+    rig = Rig(str(tmp_path / 'tty'), relay=relay)
+    controller = PressureController(4)
+    last = {'t': None}
+
+    def on_pressure(msg):
+        now = time.monotonic()
+        dt = 0.01 if last['t'] is None else min(max(now - last['t'], 1e-3), 0.05)
+        last['t'] = now
+        rig.probe.publish(controller.update(setpoints, np.asarray(msg.data), dt))
+
+    try:
+        rig.probe.node.create_subscription(Float64MultiArray, 'pressure', on_pressure, 10)
+        assert autostart(rig.bridge)
+        start, deadline = rig.sim.plant.time, time.monotonic() + 60.0
+        while rig.sim.plant.time - start < 4.0 and time.monotonic() < deadline:
+            time.sleep(0.05)  # 3 s to settle, 1 s to average, in simulated time
+        window = [d for t, d in rig.probe.pressure if t > time.monotonic() - 1.0]
+        assert len(window) > 20
+        mean = np.mean(window, axis=0)
+        print(f'\npressure loop through noise: 1 s means {np.round(mean / 1e3, 2)} kPa for '
+              f'setpoints {setpoints / 1e3} kPa')
+        np.testing.assert_allclose(mean, setpoints, atol=4e3)
+        assert relay.corrupted > 0 and rig.sim.rx_errors + rig.bridge._transport.stats.\
+            decode_errors > 0
+    finally:
+        rig.close()

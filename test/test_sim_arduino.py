@@ -31,7 +31,7 @@ class Host:
         self.serial = serial.Serial(path, 115200, timeout=0.01, write_timeout=1.0,
                                     exclusive=True)
         self.decoder = p.FrameDecoder()
-        self.seq = 0
+        self.seq = 1  # hosts start at 1: a board's ack_seq is 0 until its first host frame
         self.received = []
 
     def send(self, message):
@@ -102,7 +102,10 @@ def test_pressures_follow_the_plant(board, host):
     """Truth: PneumaticPlant.steady_pressure for the same duty (same parameters), within
     the sensor noise (300 Pa std) plus the PWM ripple, and zero for a venting valve."""
     duty = (0.3, 0.0, 0.3, 0.0)
-    host.keep_alive(2.5, lambda: p.ValveCommand(duties=duty))
+    start, deadline = board.plant.time, time.monotonic() + 30.0
+    while board.plant.time - start < 2.5 and time.monotonic() < deadline:  # simulated time:
+        host.keep_alive(0.25, lambda: p.ValveCommand(duties=duty))  # a loaded host runs slower
+    assert board.plant.time - start >= 2.5
     reports = [m for m in host.received if isinstance(m, p.SensorReport)][-50:]
     measured = np.mean([r.pressures for r in reports], axis=0)
     expected = PneumaticPlant(board.plant.params, n_chambers=4).steady_pressure(duty)
@@ -127,14 +130,14 @@ def test_watchdog_vents_within_bound(board, host):
 def test_vent_holds_until_next_command(board, host):
     host.send(p.ValveCommand(duties=(0.5,) * 4))
     host.send(p.Vent())
-    report = host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 1)
+    report = host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 2)
     assert report.flags & p.FLAG_VENTED
     np.testing.assert_array_equal(board.duties, 0.0)
     host.send(p.Heartbeat())
-    host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 2)
+    host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 3)
     np.testing.assert_array_equal(board.duties, 0.0)
     host.send(p.ValveCommand(duties=(0.1,) * 4))
-    host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 3 and not r.flags & 2)
+    host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 4 and not r.flags & 2)
     np.testing.assert_allclose(board.duties, 0.1, atol=1e-4)
 
 
@@ -142,7 +145,9 @@ def test_overpressure_vents_that_chamber_only(board, host):
     """Full duty drives chamber 0 towards the 138 kPa supply, above its 60 kPa limit."""
     host.send(p.Config(max_pressure=(60e3, 200e3, 200e3, 200e3)))
     host.wait_for(p.ConfigReport)
-    host.keep_alive(1.5, lambda: p.ValveCommand(duties=(1.0, 0.2, 0.0, 0.0)))
+    start, deadline = board.plant.time, time.monotonic() + 30.0
+    while board.plant.time - start < 1.5 and time.monotonic() < deadline:  # simulated time
+        host.keep_alive(0.25, lambda: p.ValveCommand(duties=(1.0, 0.2, 0.0, 0.0)))
     faults = [m for m in host.received if isinstance(m, p.Fault)
               and m.code == p.FAULT_OVERPRESSURE]
     assert faults and all(f.channel == 0 and f.value > 60e3 for f in faults)
@@ -174,14 +179,14 @@ def test_bad_command_and_config_are_refused(board, host):
 
 def test_corrupted_frames_are_counted_by_the_board(board, host):
     host.send(p.Heartbeat())
-    wire = bytearray(p.encode(p.ValveCommand(duties=(0.9,) * 4), seq=1))
+    wire = bytearray(p.encode(p.ValveCommand(duties=(0.9,) * 4), seq=2))
     wire[3] ^= 0x10
     host.serial.write(bytes(wire))
-    host.seq = 2
+    host.seq = 3
     host.send(p.Heartbeat())
-    report = host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 2)
+    report = host.wait_for(p.SensorReport, where=lambda r: r.ack_seq == 3)
     assert report.rx_errors == 1
-    assert report.rx_gaps == 1  # seq 1 never arrived intact
+    assert report.rx_gaps == 1  # seq 2 never arrived intact
     np.testing.assert_array_equal(board.duties, 0.0)
 
 
@@ -199,7 +204,7 @@ def test_disconnect_and_reconnect(board, tmp_path):
     host.keep_alive(0.2, lambda: p.ValveCommand(duties=(0.4,) * 4))
     board.disconnect()
     assert not os.path.exists(board.link)
-    with pytest.raises(serial.SerialException):
+    with pytest.raises((serial.SerialException, OSError)):  # pyserial raises either on hang-up
         deadline = time.monotonic() + 2.0
         while time.monotonic() < deadline:  # buffered frames first, then the hang-up
             host.pump()

@@ -126,6 +126,7 @@ class SimArduino:
         self._rx_free = 0.0
         self._tx_free = 0.0
         self.tx_dropped = 0
+        self.error: Exception | None = None  # what stopped the board thread, if anything
         self._t0 = self._plant_t0 = time.monotonic()
         self._config = hw.config_message()
         self._effective = np.zeros(hw.valves)
@@ -255,7 +256,7 @@ class SimArduino:
         self._config = hw.config_message()
         self.plant.set_pwm_frequency(hw.pwm_frequency)
         self._t0 = time.monotonic()
-        self._state.last_valid = self._t0
+        self._state.last_valid = self._state.last_report = self._t0  # first report after a period
         self._apply(self._t0)
         self._send(self._hello(), self._t0)
         if cause & RESET_WATCHDOG:
@@ -340,7 +341,10 @@ class SimArduino:
                                         watchdog_ms=message.watchdog_ms,
                                         report_period_ms=message.report_period_ms,
                                         max_pressure=message.max_pressure)
-                self.plant.set_pwm_frequency(message.pwm_frequency)
+                try:
+                    self.plant.set_pwm_frequency(message.pwm_frequency)
+                except ValueError as exc:  # the plant's step is too coarse for it: a limit
+                    self._event('plant_limit', reason=str(exc))  # of the simulation only
                 s.configured = True
                 self._send(p.ConfigReport(**{k: v for k, v in p.message_fields(self._config)
                                              .items() if k != 'seq'}), now)
@@ -459,9 +463,12 @@ class SimArduino:
                 if not self._running:
                     return
                 master = self._master
+                # wake up when the next byte is due on the simulated wire, or after one pass
+                due = [q[0][0] for q in (self._rx, self._tx) if q]
+                timeout = min([LOOP_PERIOD] + [max(t - time.monotonic(), 0.0) for t in due])
             if master is not None:
                 try:
-                    select.select([master], [], [], LOOP_PERIOD)
+                    select.select([master], [], [], timeout)
                 except (OSError, ValueError):
                     time.sleep(LOOP_PERIOD)
             else:
@@ -470,9 +477,15 @@ class SimArduino:
                 if not self._running:
                     return
                 now = time.monotonic()
-                self._pump_io(now)
-                self._tick(now)
-                self._pump_io(now)
+                try:
+                    self._pump_io(now)
+                    self._tick(now)
+                    self._pump_io(now)
+                except Exception as exc:  # noqa: BLE001 - a dead board, but a visible one
+                    self.error = exc
+                    self._event('sim_error', error=repr(exc))
+                    self._running = False
+                    return
 
     # --- events --------------------------------------------------------------------------------
 
