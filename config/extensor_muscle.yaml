@@ -42,3 +42,21 @@ narma:
   weight_decay: 1.0e-5
   linear_bypass: true
   seed: 0
+
+# ---- Node suite (issue 6): the board, the simulated bench and bringup ----------------------
+hardware:                      # the valve board (keys as in config/valve_board.yaml)
+  valves: 1                    # the muscle's valve
+  sensors: 1                   # its pressure sensor
+  max_pressure: 550000.0       # Pa gauge, above the paper's 500 kPa tests, below the supply
+  max_duty: 0.98               # paper 003: 98 % duty cap
+  watchdog: 0.5                # s without a valve command -> the valve vents
+  report_period: 0.1           # s: length (HC-SR04) and pressure at 10 Hz, the NARMA period
+
+bringup:                       # softarm bringup config/extensor_muscle.yaml --sim
+  namespace: /softarm
+  nodes:
+    sim_hardware_node:
+      rate: 10.0               # Hz of simulated time (the NARMA-L2 sample time)
+      seed: 0
+    narma_controller_node:
+      model: ''                # empty: the shipped 30 cm model (softarm train narma makes one)

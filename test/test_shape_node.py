@@ -2,7 +2,8 @@
 
 A probe publishes measured pressures; shape_node must publish ``shape``, ``tip_pose`` and
 ``shape_markers`` at its configured rate (measured rate within 10 %) for the planar arm, the
-Timoshenko segment and the planar module (surface as a TRIANGLE_LIST marker). Truth for the
+Timoshenko segment, the extensor arm and the planar module (surface as a TRIANGLE_LIST
+marker). Truth for the
 content: the model itself, called directly with the same pressures.
 """
 
@@ -27,6 +28,7 @@ PRESSURES = {
     'two_segment_arm': [20e3, 0.0, 0.0, 10e3],
     'timoshenko_segment': [80e3, 20e3, 0.0],
     'planar_module': [1.5e5, 0.0, 0.0, 1.2e5, 2.0e5, 0.0, 0.8e5, 0.0],
+    'extensor_arm': [1.0e5, 3.0e5, 0.0, 1.5e5],
 }
 
 

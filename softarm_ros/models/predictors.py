@@ -14,6 +14,9 @@ has, and maps one measured pressure vector [Pa gauge, the profile's chamber orde
   antagonistic pair of each edge); the signed edge pressure ``P+ − P−`` picks the muscle as
   :meth:`PlanarModule.bending_angles` defines; backbone = the four edges around the loop,
   "tip" = joint 3 (opposite the base joint 1), surface = the n × n Bezier grid as triangles.
+* ``extensor_arm`` (paper 003): chambers ``[central, m1 (90°), m2 (210°), m3 (330°)]``;
+  constant-curvature backbone of :meth:`ExtensorArm.backbone` under the profile's payload,
+  tip frame from :meth:`ExtensorArm.pose`.
 """
 
 from __future__ import annotations
@@ -128,7 +131,28 @@ def planar_module_predictor(module: Any, edge_points: int = 25, grid: int = 10
     return predict
 
 
-KNOWN_MODELS = ('arm', 'timoshenko', 'planar_module')
+def matrix_quaternion(rotation) -> tuple:
+    """(x, y, z, w) of a rotation matrix (3, 3) (columns: the frame's axes)."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_quat()
+    return (float(x), float(y), float(z), float(w))
+
+
+def extensor_arm_predictor(arm: Any, load: float = 0.0, samples: int = 21
+                           ) -> Callable[[np.ndarray], ShapePrediction]:
+    """Predictor of the four-muscle extensor arm (paper 003) for 4 pressures [Pa]."""
+    def predict(pressure) -> ShapePrediction:
+        p = np.asarray(pressure, dtype=float).reshape(4)
+        points = np.asarray(arm.backbone(p, load, samples), dtype=float)
+        pose = arm.pose(p, load)
+        return ShapePrediction(points=points, tip_position=np.asarray(pose.tip, dtype=float),
+                               tip_quaternion=matrix_quaternion(pose.rotation))
+
+    return predict
+
+
+KNOWN_MODELS = ('arm', 'timoshenko', 'planar_module', 'extensor_arm')
 
 
 def predictor_for(profile: Mapping[str, Any], model: str = '',
@@ -146,6 +170,12 @@ def predictor_for(profile: Mapping[str, Any], model: str = '',
         from softarm_ros.models.timoshenko import TimoshenkoSegment
 
         return chosen, 3, timoshenko_predictor(TimoshenkoSegment.from_dict(profile[chosen]))
+    if chosen == 'extensor_arm':
+        from softarm_ros.models.extensor import ExtensorArm, ExtensorMuscle
+
+        arm = ExtensorArm.from_dict(profile[chosen],
+                                    muscle=ExtensorMuscle.from_dict(profile['extensor']))
+        return chosen, 4, extensor_arm_predictor(arm)
     if chosen == 'planar_module':
         from softarm_ros.models.planar_module import PlanarModule
 

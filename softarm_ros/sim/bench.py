@@ -97,8 +97,12 @@ def build_bench(profile: Mapping[str, Any], seed: int = 0):
     if 'joint' in profile:
         return JointBench(profile, seed=seed,
                           pressure_noise=float(sim.get('pressure_noise', 300.0)))
+    if 'extensor' in profile and 'extensor_arm' not in profile:
+        return ExtensorBench(profile, seed=seed,
+                             pressure_noise=float(sim.get('pressure_noise', 300.0)))
     where = profile.get('_path', 'profile')
-    raise ProfileError(f'{where}: no robot model section the simulator knows (arm, joint)')
+    raise ProfileError(f'{where}: no robot model section the simulator knows (arm, joint, '
+                       f'extensor muscle)')
 
 
 @dataclass(frozen=True)
@@ -158,3 +162,50 @@ class JointBench:
                             pressure=self.pressure_sensor.measure(self.true_pressure),
                             joint_names=self.joint_names,
                             joint_positions=np.array([angle]))
+
+
+class ExtensorBench:
+    """The extensor muscle bench (paper 003): 1 valve, the muscle, an ultrasonic length sensor.
+
+    A thin adapter of issue 4's :class:`softarm_ros.sim.extensor.ExtensorPlant`;
+    ``joint_states`` carries the measured muscle length [m] as ``extensor_length``.
+    """
+
+    robot = 'extensor_muscle'
+    n_valves = 1
+    joint_names = ('extensor_length',)
+
+    def __init__(self, profile: Mapping[str, Any], seed: int = 0,
+                 pressure_noise: float = 300.0) -> None:
+        from softarm_ros.sim.extensor import ExtensorPlant
+        from softarm_ros.sim.sensors import Sensor, pressure_sensor_params
+
+        self.plant = ExtensorPlant.from_profile(profile, seed=seed)
+        full_scale = max(206.8e3, 1.2 * self.plant.pneumatics.params.supply_pressure)
+        self.pressure_sensor = Sensor(pressure_sensor_params(full_scale,
+                                                             noise_std=pressure_noise),
+                                      seed=seed + 1)
+        self._duty = np.zeros(self.n_valves)
+
+    @property
+    def time(self) -> float:
+        return self.plant.time
+
+    @property
+    def true_pressure(self) -> np.ndarray:
+        return np.array([self.plant.pressure])
+
+    def set_duty(self, duty) -> None:
+        values = np.asarray(duty, dtype=float).reshape(-1)
+        if values.shape != (self.n_valves,):
+            raise ValueError(f'expected {self.n_valves} duty values, got {values.size}')
+        self._duty = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0)
+
+    def vent(self) -> None:
+        self._duty = np.zeros(self.n_valves)
+
+    def step(self, duration: float) -> BenchReading:
+        length = self.plant.step(float(self._duty[0]), duration)
+        return BenchReading(time=self.plant.time,
+                            pressure=self.pressure_sensor.measure(self.true_pressure),
+                            joint_names=self.joint_names, joint_positions=np.array([length]))
