@@ -24,3 +24,12 @@ pneumatics:
   inlet_conductance: 4.0e-9    # m^3/(s Pa)
   exhaust_conductance: 6.0e-9  # m^3/(s Pa)
   step: 0.001                  # s
+
+# ---- Node suite (issue 6): bringup ------------------------------------------------------------
+# Measured pressures for shape_node: 4 muscles [central, m1, m2, m3]. No simulated bench: with
+# --port the serial bridge supplies them; with --sim only shape_node runs.
+bringup:
+  namespace: /softarm
+  nodes:
+    shape_node:
+      rate: 30.0               # Hz

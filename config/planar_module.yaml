@@ -12,3 +12,13 @@ planar_module:
   surface_grid: 20           # 1, n of the n x n surface samples (eq. 14)
   residual_tolerance: 1.0e-9 # m, loop-closure residual accepted as closed
   newton_iterations: 30      # 1, Newton steps on the loop closure before the scipy fallbacks
+
+# ---- Node suite (issue 6): bringup ------------------------------------------------------------
+# Measured pressures for shape_node: 8 muscles [e1+, e1-, e2+, e2-, e3+, e3-, e4+, e4-] (the
+# antagonistic pair of each edge; signed edge pressure P+ - P-). No simulated bench: with
+# --port the serial bridge supplies them; with --sim only shape_node runs (pressure from a bag).
+bringup:
+  namespace: /softarm
+  nodes:
+    shape_node:
+      rate: 30.0               # Hz (paper 004: shape estimate at 30 Hz)

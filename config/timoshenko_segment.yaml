@@ -10,3 +10,12 @@ timoshenko:
   chamber_area: 2.8274e-05   # m^2, end surface of one chamber (6 mm bore; not in the paper)
   max_pressure: 160000.0     # Pa, top of the linear actuation range (paper: 0-160 kPa)
   elements: 1                # 1, default element count: 1 = the paper's single element
+
+# ---- Node suite (issue 6): bringup ------------------------------------------------------------
+# Measured pressures for shape_node: 3 chambers [1 (+y), 2 (+120 deg), 3 (+240 deg)]. No
+# simulated bench: with --port the serial bridge supplies them; with --sim only shape_node runs.
+bringup:
+  namespace: /softarm
+  nodes:
+    shape_node:
+      rate: 30.0               # Hz

@@ -212,3 +212,20 @@ def test_a_standalone_controller_node_vents_on_sigint():
     assert proc.returncode == 0, err
     assert 'Traceback' not in out + err
     np.testing.assert_array_equal(valves.last().data, 0.0)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize('name', ['two_segment_arm', 'rpam_joint', 'extensor_muscle',
+                                  'planar_module', 'timoshenko_segment', 'extensor_arm'])
+def test_every_profile_brings_up_in_simulation(name):
+    """Each shipped profile's bringup constructs every node it names, spins and shuts down."""
+    from softarm_ros.nodes._bringup import Bringup
+
+    stack = Bringup(load_profile(name), mode='sim')
+    try:
+        names = {node.get_name() for node in stack.nodes.values()}
+        assert names == set(stack.plan)
+        stack.spin_for(0.5)
+    finally:
+        stack.shutdown()
+    assert not stack.context.ok()

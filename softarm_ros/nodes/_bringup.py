@@ -88,12 +88,12 @@ def plan(profile: Mapping[str, Any], mode: str = 'profile', port: str | None = N
         raise ProfileError('bringup: the profile names no nodes')
     if mode in ('sim', 'port'):
         hardware = {name: nodes.pop(name) for name in HARDWARE_NODES if name in nodes}
-        if mode == 'sim':
-            nodes = {'sim_hardware_node': hardware.get('sim_hardware_node', {}), **nodes}
-        else:
+        if mode == 'port':
             bridge = dict(hardware.get('serial_bridge_node', {}))
             bridge['port'] = port
             nodes = {'serial_bridge_node': bridge, **nodes}
+        elif hardware:  # --sim; a shape-only profile simulates no bench
+            nodes = {'sim_hardware_node': hardware.get('sim_hardware_node', {}), **nodes}
     for name, params in (extra or {}).items():
         nodes.setdefault(name, {}).update(params)
     path = profile.get('_path', '')
