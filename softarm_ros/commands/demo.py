@@ -34,6 +34,10 @@ def add_arguments(parser):
     parser.add_argument('--tolerance-mm', type=float, default=TOLERANCE * 1e3, metavar='MM',
                         help=f'goal tolerance of the true tip (default {TOLERANCE * 1e3:g} mm)')
     parser.add_argument('--skip-joint', action='store_true', help='skip the rPAM joint part')
+    parser.add_argument('--board', action='store_true',
+                        help='drive the arm through serial_bridge_node and the simulated '
+                             'Arduino on a pseudo-terminal, in real time (default: the '
+                             'lockstep sim_hardware_node, faster than real time)')
     add_json(parser)
 
 
@@ -52,7 +56,8 @@ def run_stack_demo(args) -> int:
     ensure_network_env(private_domain=True)
     from softarm_ros.arm_demo import demo_targets
     from softarm_ros.models.discretized import PlanarArm, arm_operating_point
-    from softarm_ros.nodes._stack_demo import plot_stack_demo, run_arm_stack
+    from softarm_ros.nodes._stack_demo import (plot_stack_demo, run_arm_stack,
+                                               run_arm_stack_on_board)
     from softarm_ros.profile import load_profile, section
 
     started = time.monotonic()
@@ -62,9 +67,14 @@ def run_stack_demo(args) -> int:
     goals = demo_targets(PlanarArm.from_dict(arm_section), load)
     tolerance = args.tolerance_mm * 1e-3
     log = (lambda *a, **k: None) if args.json else print
-    log(f'Two-segment arm, full stack in simulation: {len(goals)} tip goals (paper 000 '
+    where = ('the serial bridge and the simulated Arduino (real time)' if args.board
+             else 'simulation')
+    log(f'Two-segment arm, full stack through {where}: {len(goals)} tip goals (paper 000 '
         f'Fig. 4-like), dead load ({load[0]:g}, {load[1]:g}) N modelled')
-    result = run_arm_stack(profile, goals, tolerance=tolerance, log=log)
+    if args.board:
+        result = run_arm_stack_on_board(profile, goals, tolerance=tolerance, log=log)
+    else:
+        result = run_arm_stack(profile, goals, tolerance=tolerance, log=log)
     plot_path = None
     if not args.no_plot:
         out = Path(args.out)
@@ -101,8 +111,9 @@ def run_stack_demo(args) -> int:
                                   'pred. err mm', 'settle s', 'reached'])
         if plot_path:
             print(f'plot: {plot_path}')
+        clock = 'wall' if args.board else 'simulated'
         print(f'{"all" if result.ok else "NOT all"} goals reached within {args.tolerance_mm:g} '
-              f'mm (settle times in simulated seconds)')
+              f'mm (settle times in {clock} seconds)')
         if joint is not None:
             _print_joint(joint)
             if joint_plot:

@@ -137,6 +137,98 @@ def run_arm_stack(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
     return StackDemoResult(goals=results, trace=trace, tolerance=tolerance)
 
 
+TRUTH_PERIOD = 1.0 / 30.0  # s, how often the board demo samples the board's true pressures
+# The board reports at 100 Hz in the board demo: a 30 Hz report synchronous with the 30 Hz PWM
+# samples the pressure ripple at a nearly fixed phase, a biased reading the PI cannot see.
+BOARD_REPORT_PERIOD = 0.01  # s
+
+
+def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
+                           seed: int = 0, log=print) -> StackDemoResult:
+    """The same goals through the hardware link: ``serial_bridge_node`` talks to the simulated
+    Arduino (issue 7) on a real pseudo-terminal, in real time.
+
+    The board's plant gives the true chamber pressures; :class:`ArmMechanics` turns them into
+    the arm's true tip (what a motion-capture system would see), sampled every
+    ``TRUTH_PERIOD`` s. Times are wall seconds here (there is no simulated clock on the link).
+    """
+    import tempfile
+
+    from geometry_msgs.msg import PointStamped, PoseStamped
+    from nav_msgs.msg import Path
+    from rclpy.node import Node
+
+    from softarm_ros.hardware.sim_arduino import from_profile
+    from softarm_ros.nodes._bringup import Bringup
+    from softarm_ros.nodes._common import BASE_FRAME, COMMAND_QOS
+    from softarm_ros.sim.arm import ArmMechanics
+    from softarm_ros.sim.bench import arm_model, arm_operating_point, build_bench
+
+    sim = build_bench(profile)  # only for the profile's mechanical lag and load
+    mechanics = ArmMechanics(arm_model(profile), arm_operating_point(profile)[0],
+                             sim.time_constant)
+    with tempfile.TemporaryDirectory(prefix='softarm_demo_') as tmp:
+        link = f'{tmp}/ttySOFTARM'
+        board_profile = dict(profile)
+        board_profile['hardware'] = {**profile['hardware'],
+                                     'report_period': BOARD_REPORT_PERIOD}
+        board = from_profile(board_profile, link=link, seed=seed).start()
+        stack = None
+        try:
+            # The bridge configures the board's report period from its parameter; the
+            # pressure loop runs once per report; the EventsExecutor holds real-time rates.
+            extra = {'serial_bridge_node': {'report_period': BOARD_REPORT_PERIOD},
+                     'pressure_controller_node': {'sensor_rate': 1.0 / BOARD_REPORT_PERIOD}}
+            stack = Bringup(profile, mode='port', port=link, extra=extra, executor='events')
+            watch = _Watch()
+            operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)
+            operator.create_subscription(PoseStamped, 'tip_pose', watch.on_tip, COMMAND_QOS)
+            operator.create_subscription(Path, 'shape', watch.on_shape, COMMAND_QOS)
+            goal_pub = operator.create_publisher(PointStamped, 'tip_goal', COMMAND_QOS)
+            start = time.monotonic()
+            clock = {'last': start}
+
+            def sample_truth() -> None:
+                now = time.monotonic()
+                shape = mechanics.update(board.plant.pressure, now - clock['last'])
+                clock['last'] = now
+                x, y, heading = (float(v) for v in shape.tip)
+                with watch.lock:
+                    watch.truth.append((now - start, x, y, heading))
+
+            operator.create_timer(TRUTH_PERIOD, sample_truth)
+            stack.executor.add_node(operator)
+            stop = threading.Event()
+
+            def spin() -> None:
+                while not stop.is_set():
+                    stack.spin_once(0.05)
+
+            spinner = threading.Thread(target=spin, daemon=True)
+            spinner.start()
+            results = []
+            try:
+                _wait(lambda: goal_pub.get_subscription_count() > 0 and watch.now() > 0.5,
+                      WALL_TIMEOUT, 'the stack and the board to come up')
+                for goal in np.asarray(goals, dtype=float):
+                    results.append(_drive_to(goal, goal_pub, watch, tolerance, BASE_FRAME))
+                    r = results[-1]
+                    log(f'  goal ({goal[0] * 1e3:6.1f}, {goal[1] * 1e3:6.1f}) mm: error '
+                        f'{r.error * 1e3:.2f} mm, settled in {r.settle_time:.2f} s')
+            finally:
+                stop.set()
+                spinner.join(timeout=10.0)
+                stack.executor.remove_node(operator)
+                operator.destroy_node()
+        finally:
+            if stack is not None:
+                stack.shutdown()
+            board.stop()
+    with watch.lock:
+        trace = np.array([t[:3] for t in watch.truth])
+    return StackDemoResult(goals=results, trace=trace, tolerance=tolerance)
+
+
 def _wait(predicate, timeout: float, what: str) -> None:
     deadline = time.monotonic() + timeout
     while not predicate():

@@ -48,6 +48,43 @@ def chamber_setpoints(signed_pressures) -> np.ndarray:
     return np.column_stack([np.maximum(p, 0.0), np.maximum(-p, 0.0)]).reshape(-1)
 
 
+class ArmMechanics:
+    """The arm's mechanics alone: chamber pressures → lagged segment pressures → static shape.
+
+    ``update(chamber_pressures, dt)`` advances the first-order lag of time constant
+    ``time_constant`` by ``dt`` with the pressures held and returns the quasi-static shape
+    under ``tip_force`` (warm-started from the previous one). Used by :class:`ArmBench` and by
+    a demo that takes its pressures from the simulated valve board.
+    """
+
+    def __init__(self, arm: Any, tip_force=DEAD_LOAD, time_constant: float = 0.1) -> None:
+        if not math.isfinite(time_constant) or time_constant <= 0.0:
+            raise ValueError('time_constant must be finite and > 0')
+        self.arm = arm
+        self.tip_force = tuple(float(v) for v in tip_force)
+        self.time_constant = float(time_constant)
+        self.effective = np.zeros(2)
+        self.shape = self._solve()
+
+    def _solve(self):
+        previous = getattr(self, 'shape', None)
+        angles = getattr(previous, 'angles', None)
+        if angles is not None and getattr(previous, 'success', True):
+            try:
+                return self.arm.solve(self.effective.copy(), tip_force=self.tip_force,
+                                      initial_angles=angles)
+            except TypeError:  # a model without warm starts
+                pass
+        return self.arm.solve(self.effective.copy(), tip_force=self.tip_force)
+
+    def update(self, chamber_pressures, dt: float):
+        """Lag over ``dt`` [s] towards ``P_A − P_B`` of ``chamber_pressures`` (4,) [Pa]."""
+        decay = 1.0 - math.exp(-float(dt) / self.time_constant)
+        self.effective += decay * (segment_pressures(chamber_pressures) - self.effective)
+        self.shape = self._solve()
+        return self.shape
+
+
 @dataclass(frozen=True)
 class ArmReading:
     """What one bench step returns: measurements and the truth (SI units, base frame)."""
