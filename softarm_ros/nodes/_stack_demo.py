@@ -141,6 +141,9 @@ TRUTH_PERIOD = 1.0 / 30.0  # s, how often the board demo samples the board's tru
 # The board reports at 100 Hz in the board demo: a 30 Hz report synchronous with the 30 Hz PWM
 # samples the pressure ripple at a nearly fixed phase, a biased reading the PI cannot see.
 BOARD_REPORT_PERIOD = 0.01  # s
+# Softer PI on the board: its readings carry the PWM ripple and 300 Pa noise unaveraged.
+BOARD_GAINS = (1.0e-5, 5.0e-5)  # kp [duty/Pa], ki [duty/(Pa s)]
+BOARD_FILTER = 0.05  # s, low-pass of the readings (30 Hz ripple attenuated ~10x)
 
 
 def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
@@ -178,7 +181,9 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
             # The bridge configures the board's report period from its parameter; the
             # pressure loop runs once per report; the EventsExecutor holds real-time rates.
             extra = {'serial_bridge_node': {'report_period': BOARD_REPORT_PERIOD},
-                     'pressure_controller_node': {'sensor_rate': 1.0 / BOARD_REPORT_PERIOD}}
+                     'pressure_controller_node': {'sensor_rate': 1.0 / BOARD_REPORT_PERIOD,
+                                                  'kp': BOARD_GAINS[0], 'ki': BOARD_GAINS[1],
+                                                  'filter_time_constant': BOARD_FILTER}}
             stack = Bringup(profile, mode='port', port=link, extra=extra, executor='events')
             watch = _Watch()
             operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)

@@ -17,6 +17,7 @@ import time
 import numpy as np
 from std_msgs.msg import Float64MultiArray
 
+from softarm_ros.control.filters import FirstOrderLowPass
 from softarm_ros.control.pressure import PressureController, PressureControllerParams
 from softarm_ros.nodes._common import (COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN, Param,
                                        SoftarmNode, run_node)
@@ -44,6 +45,9 @@ class PressureControllerNode(SoftarmNode):
                   'diagnostics; setpoints above it saturate)', 1.0, 1e6, read_only=True),
             Param('sensor_rate', limits['sensor_rate'], 'rate of the pressure readings [Hz]; '
                   'the controller period is its inverse', 1.0, 1000.0),
+            Param('filter_time_constant', 0.0, 'first-order low-pass of the readings before '
+                  'the PI [s] (0: off; for boards that report single, rippling samples)',
+                  0.0, 1.0, read_only=True),
             Param('sensor_timeout', 0.5, 'no pressure reading for this long vents [s]',
                   0.01, 60.0),
             Param('max_pressure', limits['max_pressure'], 'highest setpoint accepted per '
@@ -53,6 +57,7 @@ class PressureControllerNode(SoftarmNode):
         ])
         self.n = self.params['n_chambers']
         self.controller = PressureController(self.n, self._pi_params())
+        self.filter = FirstOrderLowPass(self.params['filter_time_constant'], self.n)
         self.setpoint = np.zeros(self.n)
         self.last_duty = np.zeros(self.n)
         self._last_reading = time.monotonic()
@@ -102,7 +107,8 @@ class PressureControllerNode(SoftarmNode):
         if self.stopped:
             self.publish_duty(np.zeros(self.n))
             return
-        duty = self.controller.update(self.setpoint, values, 1.0 / self.params['sensor_rate'])
+        dt = 1.0 / self.params['sensor_rate']
+        duty = self.controller.update(self.setpoint, self.filter.update(values, dt), dt)
         self.publish_duty(duty)
 
     def publish_duty(self, duty: np.ndarray) -> None:
