@@ -80,9 +80,19 @@ def bench_solve_many(quick):
     durations = time_calls(lambda: arm.solve_many(batch, load), 3 if quick else 15, warmup=1)
     shapes = arm.solve_many(batch, load)
     rate = 1000 / float(np.median(durations))
+    unloaded = time_calls(lambda: arm.solve_many(batch, (0.0, 0.0)), 3 if quick else 15,
+                          warmup=1)
+    subset = batch[:100 if quick else 1000]
+    looped = time_calls(lambda: [arm.solve(p, load) for p in subset], 1 if quick else 3,
+                        warmup=0) * (1000 / len(subset))
+    gain = float(np.median(looped) / np.median(durations))
     return [_row('solve_many, batch 1000, two segments, 0.294 N load', durations,
                  target='>= 20000 solves/s',
-                 result=f'{rate:,.0f} solves/s (all converged: {bool(shapes.success.all())})')]
+                 result=f'{rate:,.0f} solves/s (all converged: {bool(shapes.success.all())})'),
+            _row('baseline: the same 1000 solves one by one (solve in a loop)', looped,
+                 target='', result=f'solve_many {gain:.1f}x faster'),
+            _row('solve_many, batch 1000, two segments, no load (closed-form arcs)', unloaded,
+                 target='', result=f'{1000 / float(np.median(unloaded)):,.0f} solves/s')]
 
 
 def bench_ik(quick):
@@ -94,7 +104,7 @@ def bench_ik(quick):
     pressures = np.column_stack([30e3 + 12e3 * np.cos(angles), 30e3 + 12e3 * np.sin(angles)])
     targets = arm.solve_many(pressures, load).tip[:, :2]
     warm_times, cold_times, warm_ok, cold_ok = [], [], 0, 0
-    previous = solve_tip_ik(arm, targets[-1], load, max_pressure).pressures
+    previous = solve_tip_ik(arm, targets[-1], load, max_pressure)
     for target in targets:  # each goal timed once: warm from the previous goal, then cold
         start = time.perf_counter()
         warm = solve_tip_ik(arm, target, load, max_pressure, warm_start=previous)
@@ -104,7 +114,7 @@ def bench_ik(quick):
         cold_times.append(time.perf_counter() - start)
         warm_ok += warm.success
         cold_ok += cold.success
-        previous = warm.pressures
+        previous = warm  # the whole IkResult: pressures and arm shape
     n = len(targets)
     return [_row('IK warm-started from previous goal, loaded arm', np.array(warm_times),
                  target='<= 5 ms', result=f'{warm_ok}/{n} reached'),

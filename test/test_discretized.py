@@ -296,3 +296,69 @@ def test_bad_parameters_raise():
         PlanarArm.from_dict({'segments': [], 'stiffness': 1})
     with pytest.raises(ValueError, match='interface_lengths'):
         PlanarArm([Segment(0.06, E, I, W)] * 2, interface_lengths=(0.01, 0.02))
+
+
+@pytest.mark.parametrize('pressures', [(25e3, -12e3), (0.0, 0.0)])
+def test_newton_jacobian_matches_finite_differences(pressures):
+    """Truth: central finite differences of the equilibrium residual; the analytic
+    semiseparable Jacobian (rigid interface and near-zero arc angles included) is exact, and
+    the O(n) batch sweep solves the same linear system as dense LAPACK."""
+    arm = PlanarArm.from_yaml('two_segment_arm')
+    p = np.array([pressures])
+    force = np.array([[0.05 - 0.294j]])
+    m_p = arm._flex_moments(p)
+    theta = arm.solve(pressures, (0.05, -0.294)).angles[None, arm._layout['flex_index']] * 0.9
+    theta[0, 5] = 1e-7  # exercise the small-angle series
+    eq = arm._jacobian_parts(arm._equilibrium(theta, m_p, force), force)
+    jac = arm._dense_jacobian(eq)[0]
+    stiffness = arm._layout['flex_stiffness']
+    step = 1e-7
+    fd = np.empty_like(jac)
+    for j in range(theta.shape[1]):
+        up, down = theta.copy(), theta.copy()
+        up[0, j] += step
+        down[0, j] -= step
+        fd[:, j] = stiffness * (arm._equilibrium(up, m_p, force)['rho'][0]
+                                - arm._equilibrium(down, m_p, force)['rho'][0]) / (2 * step)
+    np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-9 * np.abs(jac).max())
+    rhs = np.random.default_rng(3).normal(size=(16, theta.shape[1]))
+    batch = {key: np.repeat(value, 16, axis=0) for key, value in eq.items()}
+    np.testing.assert_allclose(arm._newton_step(batch, rhs), np.linalg.solve(jac, rhs.T).T,
+                               rtol=1e-9, atol=1e-12)
+
+
+def test_heavy_load_converges_by_continuation():
+    """Truth: the equilibrium reached by applying the load slowly (20 steps, each started
+    from the previous shape) - the solver must find the same one directly, also in a batch
+    where damped Newton alone stalls (0.5 N on an arm bent by high pressures)."""
+    arm = PlanarArm.from_yaml('two_segment_arm')
+    pressures = np.array([[55716.0, -4959.0], [48393.0, 40008.0], [56974.0, -16208.0]])
+    direct = arm.solve_many(pressures, (0.0, -0.5))
+    assert direct.success.all()
+    for k, p in enumerate(pressures):
+        angles = None
+        for load in np.linspace(0.0, 0.5, 21)[1:]:
+            shape = arm.solve(p, (0.0, -load), initial_angles=angles)
+            angles = shape.angles
+        assert shape.success
+        np.testing.assert_allclose(direct.tip[k], shape.tip, atol=1e-9)
+
+
+def test_algorithm1_tangential_arm_reading():
+    """Reading of Algorithm 1 (docs/models.md, paper 000): the tangential moment uses the
+    tentative base position xo_t (Sec. II-B step 2: "calculate the segment base position ...
+    using this angle"). Truth: a force along the tip tangent of a curved arc has a lever about
+    its base, so it bends the arc further (as the exact equilibrium does); with the listing's
+    literal xo a one-arc segment hardly responds at all."""
+    seg = Segment(LENGTH, E, I, W, chamber_area=AREA, subsegments=1)
+    p = pressure_for_angle(math.pi / 2)
+    force = (0.0, 0.05)  # along the tangent of the 90 degree tip
+    turn = {}
+    for reading in ('tentative', 'previous'):
+        arm = PlanarArm([seg], paper_moment_arm=reading)
+        shape = arm.solve([p], force, method='paper')
+        assert shape.success
+        turn[reading] = shape.tip[2] - math.pi / 2
+    turn['exact'] = PlanarArm([seg]).solve([p], force).tip[2] - math.pi / 2
+    assert turn['exact'] > 0 and turn['tentative'] > 0
+    assert abs(turn['previous']) < 0.1 * turn['tentative']

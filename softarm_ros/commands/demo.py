@@ -14,6 +14,7 @@ compensation; :mod:`softarm_ros.arm_demo`), no ROS.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from softarm_ros.commands._common import add_config, add_json, print_json, print_table
@@ -155,7 +156,12 @@ def run_model_demo(args) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         plot_path = out / 'arm_model_demo.png'
-        plot_arm_demo(result, plot_path)
+        try:
+            plot_arm_demo(result, plot_path)
+        except ImportError:
+            print('softarm: matplotlib is not installed (pip extra "plot"); no plot',
+                  file=sys.stderr)
+            plot_path = None
     fk = result.fk
     load_text = f'({load[0]:g}, {load[1]:g}) N'
     if args.json:

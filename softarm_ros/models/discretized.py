@@ -14,8 +14,10 @@ Two solvers:
 * ``method='exact'``: static equilibrium of the discretized beam. For every arc ``k``,
   ``E I theta_k / l_k = M_p,k + ((r_tip - c_k) x F)_z`` where ``M_p,k`` is the pressure moment
   of eq. 3, ``c_k`` the midpoint of arc ``k`` on the deformed backbone and ``F`` the dead tip
-  load in the base frame. Solved by Newton's method with the analytic Jacobian (batched over
-  pressure vectors), with a backtracking line search.
+  load in the base frame. Solved by Newton's method with the analytic (semiseparable)
+  Jacobian, batched over pressure vectors, with a backtracking line search; rows where it
+  stalls are solved again by continuation in the load. ``tip_jacobian`` gives d tip / d p by
+  the implicit function theorem.
 * ``method='paper'``: Algorithm 1 (normal-force moments by eqs. 1-2, tangential moment arm by
   the reversed kinematics) inside the global-to-tip force conversion loop of Algorithm 2.
 
@@ -24,6 +26,7 @@ See docs/models.md (paper 000) for the readings of unclear passages.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field
@@ -76,6 +79,7 @@ class ChamberAreaTable:
         object.__setattr__(self, 'areas', tuple(float(v) for v in a))
         object.__setattr__(self, '_p', p)  # arrays for np.interp (not fields)
         object.__setattr__(self, '_a', a)
+        object.__setattr__(self, '_slopes', np.diff(a) / np.diff(p))
 
     def __call__(self, pressure):
         return np.interp(np.abs(pressure), self._p, self._a)
@@ -83,12 +87,11 @@ class ChamberAreaTable:
     def derivative(self, pressure):
         """d area / d |pressure| [m^2/Pa] (zero where clamped)."""
         p = np.abs(np.asarray(pressure, dtype=float))
-        if len(self.pressures) < 2:
+        if self._slopes.size == 0:
             return np.zeros_like(p)
-        slopes = np.diff(self.areas) / np.diff(self.pressures)
-        idx = np.clip(np.searchsorted(self.pressures, p, side='right') - 1, 0, len(slopes) - 1)
-        inside = (p >= self.pressures[0]) & (p < self.pressures[-1])
-        return np.where(inside, slopes[idx], 0.0)
+        idx = np.searchsorted(self._p, p, side='right') - 1
+        inside = (idx >= 0) & (idx < self._slopes.size)
+        return np.where(inside, self._slopes[np.clip(idx, 0, self._slopes.size - 1)], 0.0)
 
 
 PAPER_CHAMBER_AREA = ChamberAreaTable()
@@ -254,11 +257,13 @@ class TipJacobian:
     """Tip pose and its sensitivity to the pressures (implicit function theorem, exact model).
 
     tip: (3,) [m, m, rad]; jacobian: (3, S) d tip / d pressure [m/Pa, m/Pa, rad/Pa];
-    shape: the solved :class:`ArmShape`.
+    angle_jacobian: (N, S) d element angles / d pressure [rad/Pa] (a first-order predictor
+    of the shape at nearby pressures); shape: the solved :class:`ArmShape`.
     """
 
     tip: np.ndarray
     jacobian: np.ndarray
+    angle_jacobian: np.ndarray
     shape: ArmShape
 
 
@@ -275,12 +280,6 @@ def _arc_c(a):
     """(1 - cos a)/a = 2 sin^2(a/2)/a without cancellation, exact at 0."""
     safe = np.where(a == 0.0, 1.0, a)
     return np.where(a == 0.0, 0.0, 2.0 * np.sin(0.5 * safe) ** 2 / safe)
-
-
-def _sinc(a):
-    """sin(a)/a, exact 1 at a = 0 (sin(x)/x is accurate for every tiny nonzero x)."""
-    safe = np.where(a == 0.0, 1e-300, a)
-    return np.sin(safe) / safe
 
 
 def _rotate(angle, x, y):
@@ -313,7 +312,9 @@ class PlanarArm:
     between consecutive segments (default: none, i.e. 0); paper_tolerance [rad] and
     paper_relaxation: Algorithm 2's tip-angle tolerance (0.01 in the paper) and gain ``Alpha``;
     tolerance [rad]: Newton's convergence bound on the equilibrium residual (angle units);
-    max_iterations: for Newton and for Algorithm 2.
+    max_iterations: for Newton and for Algorithm 2; paper_moment_arm: Algorithm 1's
+    tangential moment arm, 'tentative' (xo_t, the reading used, docs/models.md) or
+    'previous' (the listing's literal xo).
     """
 
     segments: tuple
@@ -322,6 +323,7 @@ class PlanarArm:
     paper_relaxation: float = 0.5
     tolerance: float = 1e-10
     max_iterations: int = 60
+    paper_moment_arm: str = 'tentative'
     _layout: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -336,6 +338,17 @@ class PlanarArm:
             raise ValueError('interface_lengths must be finite and >= 0')
         if not interfaces:
             interfaces = (0.0,) * (len(segments) - 1)
+        for name, low, high in (('paper_tolerance', 0.0, math.inf),
+                                ('paper_relaxation', 0.0, 1.0), ('tolerance', 0.0, math.inf)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and low < value <= high):
+                raise ValueError(f'PlanarArm.{name} must be in ({low}, {high}], got {value!r}')
+        if self.paper_moment_arm not in ('tentative', 'previous'):
+            raise ValueError(f'PlanarArm.paper_moment_arm must be "tentative" or "previous", '
+                             f'got {self.paper_moment_arm!r}')
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+            raise ValueError(f'PlanarArm.max_iterations must be an integer >= 1, '
+                             f'got {self.max_iterations!r}')
         object.__setattr__(self, 'segments', segments)
         object.__setattr__(self, 'interface_lengths', interfaces)
         lengths, stiff, seg_of, flex = [], [], [], []
@@ -379,7 +392,8 @@ class PlanarArm:
         if not isinstance(d, Mapping):
             raise ValueError(f'arm section must be a mapping, got {type(d).__name__}')
         known = {'segments', 'interface_lengths', 'interface_length', 'paper_tolerance',
-                 'paper_relaxation', 'tolerance', 'max_iterations'} | OPERATING_KEYS
+                 'paper_relaxation', 'tolerance', 'max_iterations',
+                 'paper_moment_arm'} | OPERATING_KEYS
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f'arm: unknown keys {unknown}; known: {sorted(known)}')
@@ -394,7 +408,7 @@ class PlanarArm:
         else:
             interfaces = ()
         options = {k: d[k] for k in ('paper_tolerance', 'paper_relaxation', 'tolerance',
-                                     'max_iterations') if k in d}
+                                     'max_iterations', 'paper_moment_arm') if k in d}
         return cls(segments=segments, interface_lengths=interfaces, **options)
 
     @classmethod
@@ -493,9 +507,12 @@ class PlanarArm:
         p = self._pressures(pressures, batch=False)
         f = _as_forces(tip_force, 1)
         theta0 = None if initial_angles is None else self._initial_angles(initial_angles, 1)
-        shapes, jac = self._solve_exact(p, f, theta0, with_jacobian=True)
+        shapes, (jac, dtheta) = self._solve_exact(p, f, theta0, with_jacobian=True)
         shape = shapes[0]
-        return TipJacobian(tip=np.array(shape.tip), jacobian=jac[0], shape=shape)
+        angle_jac = np.zeros((self.n_elements, self.n_segments))
+        angle_jac[self._layout['flex_index']] = dtheta[0]
+        return TipJacobian(tip=np.array(shape.tip), jacobian=jac[0],
+                           angle_jacobian=angle_jac, shape=shape)
 
     # ------------------------------------------------------------------ internals
 
@@ -515,9 +532,10 @@ class PlanarArm:
             return self._solve_paper(p, f)
         raise ValueError(f'method must be "exact" or "paper", got {method!r}')
 
-    def _full_angles(self, theta: np.ndarray) -> np.ndarray:
+    def _full_angles(self, theta: np.ndarray, straight: float = 0.0) -> np.ndarray:
+        """(B, n) arc angles -> (B, E) element angles, ``straight`` on the rigid links."""
         lay = self._layout
-        full = np.zeros((theta.shape[0], lay['length'].size))
+        full = np.full((theta.shape[0], lay['length'].size), straight)
         full[:, lay['flex_index']] = theta
         return full
 
@@ -542,10 +560,15 @@ class PlanarArm:
         """
         lay = self._layout
         length = lay['length']
-        full = theta if lay['all_flex'] else self._full_angles(theta)
-        quarter = 0.25 * full
+        # Straight elements (rigid links, unloaded unpressurised arcs, |a| < 1e-200) get the
+        # angle 1e-300: a turn of 1e-300 rad changes nothing, and sin(x)/x then needs no
+        # special case (sin(x) == x exactly for such x). 'full' below carries this shift.
+        tiny = np.abs(theta) < 1e-200
+        theta_s = np.where(tiny, 1e-300, theta) if tiny.any() else theta
+        shifted = theta_s if lay['all_flex'] else self._full_angles(theta_s, 1e-300)
+        quarter = 0.25 * shifted
         sin_q = np.sin(quarter)
-        w4 = np.empty(full.shape, dtype=complex)  # e^{i a/4}; its powers give every rotation
+        w4 = np.empty(shifted.shape, dtype=complex)  # e^{i a/4}; its powers give each rotation
         if np.abs(quarter).max() < 1.5:  # |a/4| < pi/2: cos from sin (cheaper than np.cos)
             w4.real, w4.imag = np.sqrt(1.0 - sin_q * sin_q), sin_q
         else:
@@ -555,15 +578,11 @@ class PlanarArm:
         base = np.empty_like(w1)  # e^{i phi}: tangent at each element's base
         base[:, 0] = 1.0
         np.cumprod(w1[:, :-1], axis=1, out=base[:, 1:])
-        zero = full == 0.0
-        any_zero = bool(zero.any())
-        inv = 1.0 / (np.where(zero, 1.0, full) if any_zero else full)
+        inv = 1.0 / shifted
         # First half of an arc of length l, angle a (an arc of l/2, a/2):
         #   (l/2) e^{i(phi + a/4)} sin(a/4)/(a/4); the second half is the first turned by a/2,
         #   so the chord is half (1 + e^{ia/2}) = l e^{i(phi + a/2)} sin(a/2)/(a/2).
         coef = (2.0 * length) * sin_q * inv
-        if any_zero:
-            coef[zero] = np.broadcast_to(0.5 * length, full.shape)[zero]
         half = coef * (base * w4)
         second = half * w2
         ends = np.cumsum(half + second, axis=1)
@@ -575,56 +594,83 @@ class PlanarArm:
         if not lay['all_flex']:
             load_moment = load_moment[:, lay['flex_index']]
         moment = m_p + load_moment
-        return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': full,
+        return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': shifted,
                 'w1': w1, 'w2': w2, 'base': base, 'inv': inv, 'half': half, 'second': second,
                 'ends': ends, 'lever': lever}
 
     def _jacobian_parts(self, eq, f):
         """Semiseparable Jacobian dR/dtheta (R = K rho [N m]) at the state ``eq``.
 
-        Adds 'lower' a_k (row k, columns j < k), 'upper' b_j (column j, rows k < j), 'diag'
-        (B, n) and 'g' (B, n) complex d r_tip / d theta_j. For j < k the distal part rotates
-        rigidly, d(d_k)/d theta_j = i d_k, so dR_k/dtheta_j = d_k . F; for j > k only the tip
-        moves, dR_k/dtheta_j = -(g_j x F).
+        Adds 'lower' a_k (row k, columns j < k), 'upper' b_j (column j, rows k < j) and
+        'diag' (B, n). With d_k = r_tip - c_k: for j < k the distal part turns rigidly,
+        d(d_k)/d theta_j = i d_k, so dR_k/dtheta_j = d_k . F; for j > k only the tip moves,
+        dR_k/dtheta_j = -(g_j x F) with g_j = d r_tip / d theta_j (:meth:`_tip_gradient`).
+        Everything is formed as real dot/cross products with F; (i z) x F = -(z . F).
         """
         lay = self._layout
         length = lay['length']
-        full, ends, h2 = eq['full'], eq['ends'], eq['second']  # h2: second half-chord
-        turn_end = eq['base'] * eq['w1']  # e^{i(phi + a)}
-        chord = eq['half'] + h2
-        # d chord / d a = l e^{i phi} q'(a), q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a
-        dchord = (length * turn_end - chord) * eq['inv']
-        # own-shape part of d (second half-chord) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
-        dhalf = (0.5 * length * turn_end - h2) * eq['inv']
-        small = np.abs(full) < _SMALL_ANGLE
-        if small.any():  # Taylor series of q' where the difference quotient would lose digits
-            t = full[small]
-            lsm = np.broadcast_to(length, full.shape)[small]
-            base = eq['base'][small]
-            dchord[small] = lsm * base * (0.5j - t / 3 - 0.125j * t * t)
-            dhalf[small] = 0.25 * lsm * base * eq['w2'][small] * (
-                0.5j - t / 6 - 0.03125j * t * t)
-        distal = 1j * (ends[:, -1:] - ends)  # rotation of everything beyond the element
-        g = dchord + distal
-        dlever = 0.5j * h2 + dhalf + distal
-        if not lay['all_flex']:
-            g, dlever = g[:, lay['flex_index']], dlever[:, lay['flex_index']]
         fx, fy = f.real, f.imag
-        lever = eq['lever'] if lay['all_flex'] else eq['lever'][:, lay['flex_index']]
-        eq['lower'] = lever.real * fx + lever.imag * fy
-        eq['upper'] = g.imag * fx - g.real * fy
-        eq['diag'] = lay['flex_stiffness'] - (dlever.real * fy - dlever.imag * fx)
-        eq['g'] = g
+
+        def cross(z):
+            return z.real * fy - z.imag * fx
+
+        def dot(z):
+            return z.real * fx + z.imag * fy
+
+        ends, second, inv = eq['ends'], eq['second'], eq['inv']
+        cross_turn = cross(eq['base'] * eq['w1'])  # e^{i(phi + a)} x F
+        cross_second = cross(second)
+        # d chord / d a = l e^{i phi} q'(a), q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a;
+        # own-shape part of d (second half) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
+        cross_dchord = (length * cross_turn - cross(eq['half']) - cross_second) * inv
+        cross_dhalf = (0.5 * length * cross_turn - cross_second) * inv
+        small = (np.abs(eq['full']) < _SMALL_ANGLE) & lay['flex']  # links are never needed
+        if small.any():
+            dchord, dhalf = self._small_angle_derivatives(eq, small)
+            rows = np.nonzero(small)[0]
+            cross_dchord[small] = (dchord.real * fy[rows, 0] - dchord.imag * fx[rows, 0])
+            cross_dhalf[small] = (dhalf.real * fy[rows, 0] - dhalf.imag * fx[rows, 0])
+        distal = dot(ends[:, -1:] - ends)  # (r_tip - r_end_j) . F
+        upper = distal - cross_dchord
+        diag = distal - cross_dhalf + 0.5 * dot(second)
+        lever = eq['lever']
+        if not lay['all_flex']:
+            idx = lay['flex_index']
+            upper, diag, lever = upper[:, idx], diag[:, idx], lever[:, idx]
+        eq['lower'] = dot(lever)
+        eq['upper'] = upper
+        eq['diag'] = lay['flex_stiffness'] + diag
         return eq
+
+    def _small_angle_derivatives(self, eq, small):
+        """Taylor series of d chord/da and d(second half)/da at the ``small`` entries."""
+        t = eq['full'][small]
+        lsm = np.broadcast_to(self._layout['length'], small.shape)[small]
+        base = eq['base'][small]
+        dchord = lsm * base * (0.5j - t / 3 - 0.125j * t * t)
+        dhalf = 0.25 * lsm * base * eq['w2'][small] * (0.5j - t / 6 - 0.03125j * t * t)
+        return dchord, dhalf
+
+    def _tip_gradient(self, eq):
+        """g_j = d r_tip / d theta_j (B, n) complex [m/rad]: own chord change + rigid turn."""
+        length = self._layout['length']
+        ends = eq['ends']
+        turn_end = eq['base'] * eq['w1']
+        dchord = (length * turn_end - eq['half'] - eq['second']) * eq['inv']
+        small = (np.abs(eq['full']) < _SMALL_ANGLE) & self._layout['flex']
+        if small.any():
+            dchord[small] = self._small_angle_derivatives(eq, small)[0]
+        g = dchord + 1j * (ends[:, -1:] - ends)
+        return g if self._layout['all_flex'] else g[:, self._layout['flex_index']]
 
     @staticmethod
     def _dense_jacobian(eq):
+        """The (B, n, n) matrix of the semiseparable parts in ``eq``."""
         lower, upper, diag = eq['lower'], eq['upper'], eq['diag']
         n = diag.shape[1]
-        row = np.arange(n)[:, None]
-        col = np.arange(n)[None, :]
-        jac = np.where(col < row, lower[:, :, None], upper[:, None, :])
-        jac[:, np.arange(n), np.arange(n)] = diag
+        below = _strictly_lower(n)
+        jac = np.where(below, lower[:, :, None], upper[:, None, :])
+        jac.reshape(jac.shape[0], -1)[:, ::n + 1] = diag
         return jac
 
     @classmethod
@@ -639,13 +685,7 @@ class PlanarArm:
         """
         batch, n = rhs.shape
         if batch < _STRUCTURED_MIN_BATCH:
-            jac = cls._dense_jacobian(eq)
-            out = np.empty_like(rhs)
-            for b in range(batch):
-                _, _, out[b], info = _dgesv(jac[b], rhs[b])
-                if info != 0:  # singular: no step (the line search keeps theta)
-                    out[b] = 0.0
-            return out
+            return cls._dense_step(eq, rhs)
         lower, upper, diag = eq['lower'], eq['upper'], eq['diag']
         pivot = diag - upper
         d0 = np.empty((batch, n))
@@ -662,7 +702,52 @@ class PlanarArm:
             q0, q1 = q0 - b * dk0, q1 - b * dk1
             p0, p1 = p0 + dk0, p1 + dk1
         q = -q0 / q1
-        return d0 + q[:, None] * d1
+        delta = d0 + q[:, None] * d1
+        bad = ~np.isfinite(delta).all(axis=1)
+        if bad.any():  # the sweep does not pivot: fall back to LAPACK for those rows
+            delta[bad] = cls._dense_step(_take(eq, np.flatnonzero(bad)), rhs[bad])
+        return delta
+
+    @classmethod
+    def _dense_step(cls, eq, rhs):
+        """Solve J delta = rhs row by row with LAPACK (partial pivoting); zero if singular."""
+        jac = cls._dense_jacobian(eq)
+        if rhs.shape[0] == 1:
+            _, _, x, info = _dgesv(jac[0], rhs[0])
+            return x[None, :] if info == 0 else np.zeros_like(rhs)
+        out = np.empty_like(rhs)
+        for b in range(rhs.shape[0]):
+            _, _, out[b], info = _dgesv(jac[b], rhs[b])
+            if info != 0:  # singular: no step (the line search keeps theta)
+                out[b] = 0.0
+        return out
+
+    def _newton_one(self, theta, m_p, fc, picard):
+        """:meth:`_newton` for a single row, without the bookkeeping of active sets."""
+        stiffness, tol = self._layout['flex_stiffness'], self.tolerance
+        eq = self._equilibrium(np.array(theta, dtype=float), m_p, fc)
+        norm = float(np.abs(eq['rho']).max())
+        if picard and norm > tol:
+            trial = self._equilibrium(eq['theta'] - eq['rho'], m_p, fc)
+            trial_norm = float(np.abs(trial['rho']).max())
+            if trial_norm < norm:
+                eq, norm = trial, trial_norm
+        iterations = 0
+        while norm > tol and iterations < self.max_iterations:
+            iterations += 1
+            self._jacobian_parts(eq, fc)
+            delta = self._newton_step(eq, eq['rho'] * stiffness)
+            step = 1.0
+            trial = self._equilibrium(eq['theta'] - delta, m_p, fc)
+            trial_norm = float(np.abs(trial['rho']).max())
+            while not trial_norm < norm and step > 1e-6:  # backtracking
+                step *= 0.5
+                trial = self._equilibrium(eq['theta'] - step * delta, m_p, fc)
+                trial_norm = float(np.abs(trial['rho']).max())
+            if not trial_norm < norm:
+                break  # stalled: left to the continuation
+            eq, norm = trial, trial_norm
+        return eq['theta'], eq, np.array([norm]), np.array([iterations])
 
     def _newton(self, theta, m_p, fc, picard=False):
         """Damped Newton from ``theta`` (B, n); returns (theta, state, norm (B,), iterations).
@@ -672,20 +757,21 @@ class PlanarArm:
         no Jacobian) where it lowers the residual, which saves about one Newton iteration
         from the pure-moment start under a moderate load.
         """
+        if theta.shape[0] == 1:
+            return self._newton_one(theta, m_p, fc, picard)
         stiffness, tol = self._layout['flex_stiffness'], self.tolerance
         batch = theta.shape[0]
         iterations = np.zeros(batch, dtype=int)
         # states own their arrays: the working theta below is updated in place
         eq = self._equilibrium(np.array(theta, dtype=float), m_p, fc)
-        theta = eq['theta'].copy()
+        theta = eq['theta']
         norm = np.abs(eq['rho']).max(axis=1)
         if picard and norm.max() > tol:
             trial = self._equilibrium(theta - eq['rho'], m_p, fc)
             trial_norm = np.abs(trial['rho']).max(axis=1)
             better = trial_norm < norm
             if better.all():
-                eq, norm = trial, trial_norm
-                theta = trial['theta'].copy()
+                eq, norm, theta = trial, trial_norm, trial['theta']
             elif better.any():
                 theta[better] = trial['theta'][better]
                 norm[better] = trial_norm[better]
@@ -694,47 +780,50 @@ class PlanarArm:
         everyone = act.size == batch  # no fancy indexing while every row is active
         eq_act = eq if everyone else _take(eq, act)
         final = eq  # a state covering every row, valid while no row has moved since
-        ends = eq['ends'].copy()  # backbone of every row, updated as rows move
+        ends = eq['ends']  # backbone of every row, updated as rows move
+        moving = np.ones(act.size, dtype=bool)  # rows of the active set still iterated
         for _ in range(self.max_iterations):
             if act.size == 0:
                 break
             if everyone:
                 f_act, m_act, base_norm = fc, m_p, norm
-                iterations += 1
             else:
                 f_act, m_act, base_norm = fc[act], m_p[act], norm[act]
-                iterations[act] += 1
+            iterations[act[moving]] += 1
             self._jacobian_parts(eq_act, f_act)
             delta = self._newton_step(eq_act, eq_act['rho'] * stiffness)
+            delta[~moving] = 0.0
             start = eq_act['theta']
             trial = self._equilibrium(start - delta, m_act, f_act)
             trial_norm = np.abs(trial['rho']).max(axis=1)
             improved = trial_norm < base_norm
-            if not improved.all():  # backtracking where the residual did not decrease
+            if not improved[moving].all():  # backtracking where the residual did not decrease
                 step = np.ones(act.size)
                 for _ in range(30):
-                    worse = ~(trial_norm < base_norm) & (step > 1e-6)
+                    worse = moving & ~(trial_norm < base_norm) & (step > 1e-6)
                     if not worse.any():
                         break
                     step = np.where(worse, 0.5 * step, step)
                     trial = self._equilibrium(start - step[:, None] * delta, m_act, f_act)
                     trial_norm = np.abs(trial['rho']).max(axis=1)
                 improved = trial_norm < base_norm
-            if everyone:
-                theta[:], norm[:], ends[:] = trial['theta'], trial_norm, trial['ends']
+            if everyone:  # rebind (the trial's arrays are not used elsewhere)
+                theta, norm, ends = trial['theta'], trial_norm, trial['ends']
                 final = trial
             else:
                 theta[act], norm[act], ends[act] = trial['theta'], trial_norm, trial['ends']
                 final = None
-            # rows that converged leave; rows that cannot improve are left to continuation
-            keep = improved & (trial_norm > tol)
-            if not keep.any():
+            # rows that converged stop; rows that cannot improve are left to continuation.
+            # The active set is compacted (a copy of the state) only once it has shrunk enough
+            # to pay for the copy; until then finished rows just take zero steps.
+            moving = moving & improved & (trial_norm > tol)
+            if not moving.any():
                 break
-            if keep.all():
-                eq_act = trial
-            else:
-                eq_act = _take(trial, np.flatnonzero(keep))
-                act = act[keep]
+            eq_act = trial
+            if moving.sum() < 0.6 * moving.size:
+                eq_act = _take(trial, np.flatnonzero(moving))
+                act = act[moving]
+                moving = np.ones(act.size, dtype=bool)
                 everyone = False
         if final is None:  # only what the shapes need; _solve_exact completes it if asked
             full = theta if self._layout['all_flex'] else self._full_angles(theta)
@@ -742,7 +831,10 @@ class PlanarArm:
         return theta, final, norm, iterations
 
     def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
-        """Batched Newton on the exact equilibrium; returns (ArmShapes, jac (B, 3, S) or None).
+        """Batched Newton on the exact equilibrium.
+
+        Returns (ArmShapes, None) or, with_jacobian, (ArmShapes, (d tip/dp (B, 3, S),
+        d theta/dp (B, n, S))).
 
         Starts from the pure-moment arcs (eq. 4 with no load) unless ``theta0`` is given. Rows
         where damped Newton stalls (heavy loads on strongly bent arms) are solved again by
@@ -752,15 +844,17 @@ class PlanarArm:
         lay = self._layout
         idx = lay['flex_index']
         batch = p.shape[0]
-        fc = (f[:, :1] + 1j * f[:, 1:]) * np.ones((batch, 1))  # (B, 1) complex force
+        fc = f[:, :1] + 1j * f[:, 1:]  # (B, 1) complex force
+        if fc.shape[0] != batch:
+            fc = np.repeat(fc, batch, axis=0)
         stiffness = lay['flex_stiffness']
         m_p = self._flex_moments(p)
         theta = m_p / stiffness if theta0 is None else theta0
         theta, eq, norm, iterations = self._newton(theta, m_p, fc, picard=theta0 is None)
         for steps in (8, 32):
-            failed = np.flatnonzero(~(norm <= self.tolerance))
-            if failed.size == 0:
+            if (norm <= self.tolerance).all():
                 break
+            failed = np.flatnonzero(~(norm <= self.tolerance))
             sub_theta = m_p[failed] / stiffness
             for fraction in np.arange(1, steps + 1) / steps:
                 sub_theta, sub_eq, sub_norm, sub_it = self._newton(
@@ -772,7 +866,8 @@ class PlanarArm:
             full = theta if lay['all_flex'] else self._full_angles(theta)
             eq = {'theta': theta, 'full': full, 'ends': ends}
         success = np.isfinite(norm) & (norm <= self.tolerance)
-        full, ends = eq['full'], eq['ends']
+        ends = eq['ends']
+        full = theta.copy() if lay['all_flex'] else self._full_angles(theta)
         points = np.zeros((batch, full.shape[1] + 1, 2))
         points[:, 1:, 0], points[:, 1:, 1] = ends.real, ends.imag
         tip = np.empty((batch, 3))
@@ -790,12 +885,16 @@ class PlanarArm:
         rhs = np.zeros((batch, idx.size, self.n_segments))
         for s in range(self.n_segments):
             rhs[:, seg == s, s] = dmdp[:, s:s + 1]
-        dtheta = np.linalg.solve(self._dense_jacobian(eq), rhs)  # (B, n, S)
+        jac_theta = self._dense_jacobian(eq)
+        if batch == 1:
+            dtheta = _dgesv(jac_theta[0], rhs[0])[2][None]
+        else:
+            dtheta = np.linalg.solve(jac_theta, rhs)  # (B, n, S)
         jac = np.empty((batch, 3, self.n_segments))
-        dtip = np.einsum('bn,bns->bs', eq['g'], dtheta)
+        dtip = np.einsum('bn,bns->bs', self._tip_gradient(eq), dtheta)
         jac[:, 0, :], jac[:, 1, :] = dtip.real, dtip.imag
         jac[:, 2, :] = dtheta.sum(axis=1)
-        return shapes, jac
+        return shapes, (jac, dtheta)
 
     # ------------------------------------------------------------------ paper algorithms
 
@@ -810,6 +909,7 @@ class PlanarArm:
         lay = self._layout
         length, stiffness, flex = lay['length'], lay['stiffness'], lay['flex']
         batch, n_el = m_p_full.shape
+        tentative = self.paper_moment_arm == 'tentative'
         theta = np.zeros((batch, n_el))
         m_n = np.zeros(batch)
         u = np.zeros(batch)
@@ -828,8 +928,9 @@ class PlanarArm:
             # reversed kinematics: this arc's base relative to its end, rotated into the tip
             # frame by the bending between here and the tip (tentative position xo_t)
             du, dv = _rotate(-t_sum, -l_k * _arc_s(th), l_k * _arc_c(th))
-            v_t = v + dv
-            # tangential moment with the tentative arm: paper's "-Ft*xo" read as "-Ft*xo_t"
+            # tangential moment with the tentative arm: the listing's "-Ft*xo" read as
+            # "-Ft*xo_t" (paper_moment_arm='tentative'); 'previous' keeps the literal xo
+            v_t = v + dv if tentative else v
             m_total = m_total + force_t * v_t
             th = m_total / stiffness[k]
             du, dv = _rotate(-t_sum, -l_k * _arc_s(th), l_k * _arc_c(th))
@@ -877,6 +978,12 @@ class PlanarArm:
         success = np.abs(error) <= self.paper_tolerance
         return ArmShapes(points=points, tip=tip, angles=theta, success=success,
                          iterations=iterations, residual=np.abs(error), method='paper')
+
+
+@functools.lru_cache(maxsize=16)
+def _strictly_lower(n: int) -> np.ndarray:
+    """(n, n) mask of the entries below the diagonal."""
+    return np.tri(n, n, -1, dtype=bool)
 
 
 def _take(state: dict, rows: np.ndarray) -> dict:
