@@ -285,10 +285,7 @@ def test_parameters_are_validated_and_limits_read_only(rig):
 
 
 def test_incompatible_protocol_is_refused(tmp_path):
-    sim = SimArduino(link=str(tmp_path / 'tty'))
-    sim._hello_original = sim._hello
-    sim._hello = lambda: p.Hello(**{**p.message_fields(sim._hello_original()),
-                                    'protocol_version': p.PROTOCOL_VERSION + 1})
+    sim = SimArduino(link=str(tmp_path / 'tty'), protocol_version=p.PROTOCOL_VERSION + 1)
     sim.start()
     transport = SerialTransport(sim.link, handshake_timeout=1.0).start()
     try:
@@ -300,10 +297,11 @@ def test_incompatible_protocol_is_refused(tmp_path):
         sim.stop()
 
 
-@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGINT], ids=['SIGKILL', 'SIGINT'])
+@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGINT, signal.SIGTERM],
+                         ids=['SIGKILL', 'SIGINT', 'SIGTERM'])
 def test_host_dies_board_vents(ros, tmp_path, sig):
     """SIGKILL of a bridge process: nothing vents on the host side, the board's watchdog must
-    within 250 ms. SIGINT: the bridge shuts down cleanly and vents on its way out."""
+    within 250 ms. SIGINT, SIGTERM: the bridge shuts down cleanly and vents on its way out."""
     link = str(tmp_path / 'tty')
     sim = SimArduino(link=link, seed=4).start()
     namespace = unique_namespace()
