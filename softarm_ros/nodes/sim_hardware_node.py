@@ -6,10 +6,14 @@ Consumes ``valve_command`` (duty 0..1 per valve), integrates the plants of
 sensor noise; offers the ``vent`` service. Swapping it for the serial bridge changes nothing
 else (CONVENTIONS item 8). Physics lives in ``softarm_ros.sim``; this node only wires it.
 
-Time: a wall timer of period ``1 / (rate · time_scale)`` advances the simulation by one step,
-so ``time_scale`` > 1 runs faster than real time. With ``lockstep`` the simulation advances only
-once a ``valve_command`` has answered the last ``pressure`` (or after ``lockstep_timeout`` wall
-seconds), which makes closed loops deterministic in simulated time whatever the machine load.
+Time: free-running, a wall timer of period ``1 / (rate · time_scale)`` advances the simulation
+by one step, so ``time_scale`` > 1 runs faster than real time. With ``lockstep`` the simulation
+advances only once a ``valve_command`` has answered the last ``pressure`` (or after
+``lockstep_timeout`` wall seconds), which makes closed loops deterministic in simulated time
+whatever the machine load. Lockstep is event-driven: the answering command triggers the next
+step itself (delayed by a pacing timer only when it comes sooner than ``time_scale`` allows),
+so no timer polls at ``rate · time_scale`` and floods the executor (at 30 Hz × 50 such a poll
+starved the controllers' callbacks under the MultiThreadedExecutor).
 ``/clock`` carries the simulated time; ``sim/tip_truth`` the true tip (simulation only: the
 ground truth a motion-capture system would give).
 
@@ -64,11 +68,11 @@ class SimHardwareNode(SoftarmNode):
         self.n_valves = self.bench.n_valves
         self._duty = np.zeros(self.n_valves)
         self.last_command: list[float] | None = None
-        self._answered = True
+        self._answered = True  # lockstep: the last reading has been answered by a command
         self._waiting_since = time.monotonic()
+        self._next_step_wall = time.monotonic()  # lockstep: earliest wall time of the next step
         self._last_command_wall = time.monotonic()
         self._watchdog_tripped = False
-        self._stepping = False
 
         self.pressure_pub = self.create_publisher(Float64MultiArray, 'pressure', SENSOR_QOS)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
@@ -77,7 +81,8 @@ class SimHardwareNode(SoftarmNode):
         self.create_subscription(Float64MultiArray, 'valve_command', self.on_valve_command,
                                  COMMAND_QOS)
         self.create_service(Trigger, 'vent', self.on_vent)
-        self._timer = None
+        self._timers: list = []
+        self._pace_timer = None
         self._start_timer()
         self.create_timer(DIAGNOSTIC_PERIOD, self.publish_diagnostics)
         self.diagnostics.update(OK, 'simulating', valves=self.n_valves,
@@ -87,14 +92,27 @@ class SimHardwareNode(SoftarmNode):
     def on_parameters_changed(self, changes: dict) -> None:
         """Apply a new ``time_scale`` / ``lockstep`` (validated already)."""
         self.params.update(changes)
-        if 'time_scale' in changes:
+        if {'time_scale', 'lockstep', 'lockstep_timeout'} & set(changes):
             self._start_timer()
 
+    @property
+    def step_period(self) -> float:
+        """Wall seconds per simulation step at ``time_scale`` [s]."""
+        return 1.0 / (self.params['rate'] * self.params['time_scale'])
+
     def _start_timer(self) -> None:
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-        period = 1.0 / (self.params['rate'] * self.params['time_scale'])
-        self._timer = self.create_timer(period, self.on_step)
+        """Free-running: one step per timer tick. Lockstep: pacing + timeout timers only."""
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._pace_timer = None
+        if not self.params['lockstep']:
+            self._timers = [self.create_timer(self.step_period, self.on_step)]
+            return
+        # The pacing timer starts armed: its first tick takes the first step (nobody has a
+        # reading to answer yet); afterwards it is re-armed only for a command that came early.
+        self._pace_timer = self.create_timer(self.step_period, self._on_pace)
+        self._timers = [self._pace_timer,
+                        self.create_timer(self.params['lockstep_timeout'], self._on_silence)]
 
     # -- inputs -------------------------------------------------------------------------
     def on_valve_command(self, msg: Float64MultiArray) -> None:
@@ -112,7 +130,9 @@ class SimHardwareNode(SoftarmNode):
         self.last_command = self._duty.tolist()
         self._last_command_wall = time.monotonic()
         self._watchdog_tripped = False
-        self._answered = True
+        if self.params['lockstep'] and not self._answered:
+            self._answered = True
+            self._step_when_due()
 
     def on_vent(self, request: Trigger.Request, response: Trigger.Response):
         """``vent`` service: every valve to the venting state now."""
@@ -124,13 +144,30 @@ class SimHardwareNode(SoftarmNode):
         return response
 
     # -- simulation step ----------------------------------------------------------------
-    def on_step(self) -> None:
-        """Advance one step (unless waiting in lockstep) and publish the readings."""
-        now = time.monotonic()
-        if self.params['lockstep'] and not self._answered:
-            if now - self._waiting_since < self.params['lockstep_timeout']:
-                return
+    def _step_when_due(self) -> None:
+        """Lockstep: step now, or arm the pacing timer if ``time_scale`` says it is too soon."""
+        if time.monotonic() >= self._next_step_wall:
+            self.on_step()
+        elif self._pace_timer is not None:
+            self._pace_timer.reset()
+
+    def _on_pace(self) -> None:
+        """Lockstep pacing tick (one-shot): take the step an early command asked for."""
+        self._pace_timer.cancel()
+        if self._answered:
+            self.on_step()
+
+    def _on_silence(self) -> None:
+        """Lockstep: no command answered within ``lockstep_timeout``: advance anyway."""
+        if not self._answered and \
+                time.monotonic() - self._waiting_since >= self.params['lockstep_timeout']:
             self.diagnostics.count('lockstep_timeouts')
+            self._answered = True
+            self.on_step()
+
+    def on_step(self) -> None:
+        """Advance one step and publish the readings."""
+        now = time.monotonic()
         if now - self._last_command_wall > self.params['watchdog']:
             if not self._watchdog_tripped:
                 self.diagnostics.report(ERROR, 'watchdog: no valve_command, venting')
@@ -146,6 +183,7 @@ class SimHardwareNode(SoftarmNode):
         self.publish_reading(reading)
         self._answered = False
         self._waiting_since = time.monotonic()
+        self._next_step_wall = now + self.step_period
 
     def publish_reading(self, reading) -> None:
         """Publish ``pressure``, ``joint_states``, ``/clock`` and the true tip."""
