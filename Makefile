@@ -7,8 +7,9 @@ STAMP := $(VENV)/.installed-stamp
 PYTEST_ARGS ?=
 
 # Network rule: DDS discovery stays on 127.0.0.1 for every process started from here.
+# No fixed ROS_DOMAIN_ID: the tests (conftest.py), `softarm demo` and `softarm bench` each pick
+# a private one unless you set it, so concurrent runs on one machine never see each other.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
-export ROS_DOMAIN_ID ?= 42
 
 .PHONY: all venv demo test bench lint clean
 

@@ -1,7 +1,13 @@
 """In-process ROS harness for integration tests: real nodes, real messages, one executor.
 
-Each :class:`RosHarness` owns its own rclpy context, a MultiThreadedExecutor spinning in a
-background thread and a probe node that records messages. Every wait has a timeout.
+Each :class:`RosHarness` owns its own rclpy context, an executor spinning in a background
+thread and a probe node that records messages. Every wait has a timeout.
+
+The default executor is rclpy's EventsExecutor: measured here, a lockstep arm stack (sim,
+pressure controller, IK, shape) ran 35 s of simulated time in 5.6 s of wall time with it and in
+165-185 s with the MultiThreadedExecutor, whose Python wait-set rebuilding dominates the CPU
+(docs/benchmarks.md, "Node suite"). ``executor='multi-threaded'`` is still available; bringup
+itself is tested with its multi-threaded default in test_bringup.py (a subprocess).
 """
 
 from __future__ import annotations
@@ -47,7 +53,7 @@ class Recorder:
 class RosHarness:
     """Start nodes in-process; record topics; publish; wait with timeouts."""
 
-    def __init__(self, threads: int = 4, executor: str = 'multi-threaded') -> None:
+    def __init__(self, threads: int = 4, executor: str = 'events') -> None:
         self.context = Context()
         rclpy.init(context=self.context)
         if executor == 'events':

@@ -56,7 +56,9 @@ def stack():
     ros = RosHarness()
     ros.add(SimHardwareNode, profile=PROFILE, lockstep=True, time_scale=50.0,
             lockstep_timeout=2.0, watchdog=30.0)
-    ros.add(PressureControllerNode, profile=PROFILE)
+    # Lockstep pauses wall time whenever the machine is slow: the wall-clock safety timeouts
+    # (the sim's watchdog, the controller's silent-sensor vent) are relaxed to match.
+    ros.add(PressureControllerNode, profile=PROFILE, sensor_timeout=30.0)
     ros.add(IkNode, profile=PROFILE)
     ros.add(ShapeNode, profile=PROFILE)
     rec = {

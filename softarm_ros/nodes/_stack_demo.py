@@ -95,9 +95,13 @@ def run_arm_stack(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
     from softarm_ros.nodes._bringup import Bringup
     from softarm_ros.nodes._common import BASE_FRAME, COMMAND_QOS, SENSOR_QOS
 
+    # Lockstep pauses wall time whenever the machine is slow, so the wall-clock safety timeouts
+    # (the sim's watchdog, the controller's silent-sensor vent) are relaxed to match; the
+    # EventsExecutor keeps the lockstep round trip short (docs/benchmarks.md, "Node suite").
     extra = {'sim_hardware_node': {'lockstep': True, 'time_scale': float(time_scale),
-                                   'lockstep_timeout': 2.0, 'watchdog': 30.0}}
-    stack = Bringup(profile, mode='sim', extra=extra)
+                                   'lockstep_timeout': 2.0, 'watchdog': 30.0},
+             'pressure_controller_node': {'sensor_timeout': 30.0}}
+    stack = Bringup(profile, mode='sim', extra=extra, executor='events')
     watch = _Watch()
     from rclpy.node import Node
 
