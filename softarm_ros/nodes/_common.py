@@ -365,6 +365,27 @@ class SoftarmNode(Node):
         return section(self.profile, name)
 
 
+
+class ValveCommandingNode(SoftarmNode):
+    """A controller that publishes ``valve_command``: it leaves the valves venting.
+
+    Subclasses implement :meth:`vent` (stop controlling; publish all-vent now and on every
+    later step). Bringup calls it before shutting down; :meth:`destroy_node` calls it too, so a
+    controller run on its own also vents on the way out.
+    """
+
+    def vent(self) -> None:
+        """Stop controlling and command every valve to the venting state."""
+        raise NotImplementedError
+
+    def destroy_node(self) -> None:
+        """Vent, then destroy the node."""
+        try:
+            self.vent()
+        except Exception:  # noqa: BLE001 - the context may already be shut down
+            pass
+        super().destroy_node()
+
 def float_list(name: str, length: int | None = None) -> Callable[[Any], str | None]:
     """A check that a parameter is a list of finite floats (of ``length`` items, if given)."""
     def check(value: Any) -> str | None:

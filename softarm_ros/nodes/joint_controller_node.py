@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from softarm_ros.nodes._common import (COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN, Param,
-                                       SoftarmNode, run_node, stamp_seconds)
+                                       ValveCommandingNode, run_node, stamp_seconds)
 from softarm_ros.sim.bench import hardware_limits
 
 DIAGNOSTIC_PERIOD = 1.0  # s
@@ -34,7 +34,7 @@ def _controller_check(value) -> str | None:
     return None if value in CONTROLLERS else f'controller must be one of {CONTROLLERS}'
 
 
-class JointControllerNode(SoftarmNode):
+class JointControllerNode(ValveCommandingNode):
     """Sliding-mode (+ feedforward) control of the antagonistic rPAM joint."""
 
     def default_profile(self) -> str:
@@ -171,13 +171,6 @@ class JointControllerNode(SoftarmNode):
         """Stop controlling: both valves vent now and on every later step."""
         self.stopped = True
         self.publish_duty(np.zeros(2))
-
-    def destroy_node(self) -> None:
-        try:
-            self.vent()
-        except Exception:  # noqa: BLE001 - the context may already be shut down
-            pass
-        super().destroy_node()
 
 
 NODE = JointControllerNode  # what `softarm bringup` instantiates

@@ -23,13 +23,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from softarm_ros.nodes._common import (COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN, Param,
-                                       SoftarmNode, run_node, stamp_seconds)
+                                       ValveCommandingNode, run_node, stamp_seconds)
 
 DIAGNOSTIC_PERIOD = 1.0  # s
 EVENT_MIN_FRACTION = 0.75  # event mode: update once dt >= this fraction of the sample time
 
 
-class NarmaControllerNode(SoftarmNode):
+class NarmaControllerNode(ValveCommandingNode):
     """NARMA-L2 length control of one extensor muscle."""
 
     def default_profile(self) -> str:
@@ -150,13 +150,6 @@ class NarmaControllerNode(SoftarmNode):
         """Stop controlling: the valve vents now and at every later step."""
         self.stopped = True
         self.publish_duty(0.0)
-
-    def destroy_node(self) -> None:
-        try:
-            self.vent()
-        except Exception:  # noqa: BLE001 - the context may already be shut down
-            pass
-        super().destroy_node()
 
 
 NODE = NarmaControllerNode  # what `softarm bringup` instantiates

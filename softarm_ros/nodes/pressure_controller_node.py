@@ -20,13 +20,13 @@ from std_msgs.msg import Float64MultiArray
 from softarm_ros.control.filters import FirstOrderLowPass
 from softarm_ros.control.pressure import PressureController, PressureControllerParams
 from softarm_ros.nodes._common import (COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN, Param,
-                                       SoftarmNode, run_node)
+                                       ValveCommandingNode, run_node)
 from softarm_ros.sim.bench import hardware_limits, pneumatic_params
 
 DIAGNOSTIC_PERIOD = 1.0  # s
 
 
-class PressureControllerNode(SoftarmNode):
+class PressureControllerNode(ValveCommandingNode):
     """Closes the chamber pressure loops."""
 
     def __init__(self, **kwargs) -> None:
@@ -134,14 +134,6 @@ class PressureControllerNode(SoftarmNode):
         self.setpoint = np.zeros(self.n)
         self.controller.reset()
         self.publish_duty(np.zeros(self.n))
-
-    def destroy_node(self) -> None:
-        """Leave the valves venting."""
-        try:
-            self.vent()
-        except Exception:  # noqa: BLE001 - the context may already be shut down
-            pass
-        super().destroy_node()
 
 
 NODE = PressureControllerNode  # what `softarm bringup` instantiates
