@@ -31,6 +31,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 from scipy.optimize import least_squares
 
+from softarm_ros.profile import field_names, reject_unknown_keys
+
 N_OUTPUT_DELAYS = 2  # y(k), y(k-1)
 N_INPUT_DELAYS = 3  # u(k), u(k-1), u(k-2): u(k) enters through g, the others through f and g
 N_REGRESSORS = N_OUTPUT_DELAYS + N_INPUT_DELAYS - 1
@@ -84,10 +86,7 @@ class NarmaConfig:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> 'NarmaConfig':
         """Build from a ``narma`` profile section; unknown keys raise ``ValueError``."""
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f'unknown narma parameter(s) {unknown}; known: {sorted(known)}')
+        reject_unknown_keys(data, field_names(cls), 'narma')
         kinds = {'hidden': int, 'max_iterations': int, 'seed': int, 'linear_bypass': bool,
                  'horizon': int}
         return cls(**{k: kinds.get(k, float)(v) for k, v in data.items()})

@@ -20,10 +20,12 @@ model at 100 Hz, steady error under 1.5 kPa; the 30 Hz PWM ripple itself is ±5.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
+
+from softarm_ros.profile import field_names, reject_unknown_keys
 
 
 @dataclass(frozen=True)
@@ -48,11 +50,7 @@ class PressureControllerParams:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> 'PressureControllerParams':
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f'unknown pressure controller parameter(s) {unknown}; known: '
-                             f'{sorted(known)}')
+        reject_unknown_keys(data, field_names(cls), 'pressure controller')
         return cls(**{k: float(v) for k, v in data.items()})
 
     @classmethod

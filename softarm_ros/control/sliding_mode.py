@@ -30,12 +30,13 @@ that u_h stays in 0..1.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
 from softarm_ros.control.feedforward import FeedforwardMap
+from softarm_ros.profile import field_names, reject_unknown_keys
 
 PERCENT = 0.01  # duty per % duty
 DEG_PER_RAD = 180.0 / math.pi
@@ -86,11 +87,7 @@ class SlidingModeParams:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> 'SlidingModeParams':
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f'unknown sliding mode parameter(s) {unknown}; known: '
-                             f'{sorted(known)}')
+        reject_unknown_keys(data, field_names(cls), 'sliding mode')
         return cls(**{k: float(v) for k, v in data.items()})
 
     @classmethod

@@ -18,10 +18,11 @@ enforces and sends in the Config message) and documentation. Example (two-segmen
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from softarm_ros.hardware import protocol
+from softarm_ros.profile import field_names, reject_unknown_keys
 
 PROTOCOL_PWM_RANGE = (0.5, 250.0)  # Hz the firmware's software PWM accepts
 PROTOCOL_WATCHDOG_RANGE = (0.02, 5.0)  # s
@@ -97,10 +98,7 @@ class HardwareParams:
 
         ``max_pressure`` may be one number (same limit on every sensor) or a list.
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f'unknown hardware parameter(s) {unknown}; known: {sorted(known)}')
+        reject_unknown_keys(data, field_names(cls), 'hardware')
         kwargs = dict(data)
         for name in ('valves', 'sensors', 'encoders', 'baud', 'encoder_counts_per_revolution'):
             if name in kwargs:

@@ -26,6 +26,8 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.polynomial import polynomial as P
 
+from softarm_ros.profile import field_names, reject_unknown_keys
+
 #: Braid angle at which pressure produces no axial force: tan^2(theta) = 2, 54.74 deg.
 NEUTRAL_BRAID_ANGLE = math.atan(math.sqrt(2.0))
 #: One bar [Pa]: the unit in which q(p) of eq. 10 is read (see docs/models.md).
@@ -38,10 +40,7 @@ def _finite_positive(name: str, value: float) -> None:
 
 
 def _check_keys(cls: type, data: Mapping[str, Any], what: str) -> None:
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f'unknown {what} parameter(s) {unknown}; known: {sorted(known)}')
+    reject_unknown_keys(data, field_names(cls), what)
 
 
 def _pressure_array(pressure) -> np.ndarray:

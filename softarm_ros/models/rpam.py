@@ -33,6 +33,8 @@ from typing import Any, Mapping
 import numpy as np
 from scipy.optimize import brentq
 
+from softarm_ros.profile import reject_unknown_keys
+
 # Table 2: three-term Ogden fit of Dragonskin 10 (Pa, dimensionless).
 OGDEN_MU = (80031.09, 1049.90, 32.89)
 OGDEN_ALPHA = (1.62, 5.18, -13.42)
@@ -396,10 +398,7 @@ class AntagonisticJoint:
         :mod:`softarm_ros.sim.joint`; pass only these here.
         """
         data = dict(data)
-        known = {'rpam', 'mount_axial', 'mount_lateral', 'max_angle'}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f'unknown joint parameter(s) {unknown}; known: {sorted(known)}')
+        reject_unknown_keys(data, {'rpam', 'mount_axial', 'mount_lateral', 'max_angle'}, 'joint')
         kwargs: dict[str, Any] = {k: float(v) for k, v in data.items() if k != 'rpam'}
         if 'rpam' in data:
             kwargs['actuator'] = RPAM.from_dict(data['rpam'] or {})

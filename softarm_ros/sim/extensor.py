@@ -20,12 +20,13 @@ Chain (paper 003, sections 3-4; docs/models.md):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from softarm_ros.models.extensor import ArmPose, ExtensorArm, ExtensorMuscle
+from softarm_ros.profile import field_names, reject_unknown_keys
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
 from softarm_ros.sim.sensors import Sensor, SensorParams, pressure_sensor_params
 
@@ -81,11 +82,7 @@ class ExtensorPlantParams:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> 'ExtensorPlantParams':
         """Build from an ``extensor_plant`` profile section; unknown keys raise ValueError."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f'unknown extensor_plant parameter(s) {unknown}; '
-                             f'known: {sorted(known)}')
+        reject_unknown_keys(data, field_names(cls), 'extensor_plant')
         return cls(**{k: float(v) for k, v in data.items()})
 
 
@@ -123,10 +120,7 @@ class ExtensorPlant:
 
         muscle = ExtensorMuscle.from_dict(section(profile, 'extensor'))
         pneu = dict(profile.get('pneumatics') or {})
-        known = {f.name for f in fields(PneumaticParams)}
-        unknown = sorted(set(pneu) - known)
-        if unknown:
-            raise ValueError(f'unknown pneumatic parameter(s) {unknown}; known: {sorted(known)}')
+        reject_unknown_keys(pneu, field_names(PneumaticParams), 'pneumatic')
         pneumatics = extensor_pneumatic_params(**{k: float(v) for k, v in pneu.items()})
         params = ExtensorPlantParams.from_dict(profile.get('extensor_plant') or {})
         return cls(muscle, params, pneumatics, seed=seed)
@@ -299,10 +293,7 @@ class ExtensorArmPlant:
         arm = ExtensorArm.from_dict(section(profile, 'extensor_arm'),
                                     muscle=ExtensorMuscle.from_dict(section(profile, 'extensor')))
         pneu = dict(profile.get('pneumatics') or {})
-        known = {f.name for f in fields(PneumaticParams)}
-        unknown = sorted(set(pneu) - known)
-        if unknown:
-            raise ValueError(f'unknown pneumatic parameter(s) {unknown}; known: {sorted(known)}')
+        reject_unknown_keys(pneu, field_names(PneumaticParams), 'pneumatic')
         return cls(arm, extensor_pneumatic_params(**{k: float(v) for k, v in pneu.items()}),
                    load=load, seed=seed)
 

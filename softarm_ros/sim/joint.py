@@ -38,12 +38,13 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 import numpy as np
 
 from softarm_ros.models.rpam import AntagonisticJoint
+from softarm_ros.profile import field_names, reject_unknown_keys
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
 from softarm_ros.sim.sensors import Sensor, encoder_params
 
@@ -91,11 +92,7 @@ class JointDynamics:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> 'JointDynamics':
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f'unknown joint dynamics parameter(s) {unknown}; known: '
-                             f'{sorted(known)}')
+        reject_unknown_keys(data, field_names(cls), 'joint dynamics')
         values = {k: (tuple(float(x) for x in v) if k.endswith('_bounds') else float(v))
                   for k, v in data.items()}
         return cls(**values)

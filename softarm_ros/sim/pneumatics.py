@@ -28,10 +28,12 @@ PWM period, 6 per valve switching time).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 import numpy as np
+
+from softarm_ros.profile import field_names, reject_unknown_keys
 
 ATMOSPHERIC_PRESSURE = 101_325.0  # Pa, absolute
 REFERENCE_PRESSURE = 100_000.0  # Pa, ISO 8778 standard reference atmosphere (ANR)
@@ -72,10 +74,7 @@ class PneumaticParams:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> 'PneumaticParams':
         """Build from a mapping (a profile section); unknown keys raise ``ValueError``."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f'unknown pneumatic parameter(s) {unknown}; known: {sorted(known)}')
+        reject_unknown_keys(data, field_names(cls), 'pneumatic')
         return cls(**{k: float(v) for k, v in data.items()})
 
 
