@@ -31,14 +31,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--version', action='version', version=f'softarm_ros {__version__}')
     groups = parser.add_subparsers(dest='group', metavar='COMMAND', required=True)
     group_parsers: dict[str, argparse._SubParsersAction] = {}
-    for module in _command_modules():
+    modules = _command_modules()
+    members: dict[str, list[str]] = {}
+    for module in modules:
+        if len(module.COMMAND) > 1:
+            members.setdefault(module.COMMAND[0], []).append(module.COMMAND[1])
+    for module in modules:
         words = tuple(module.COMMAND)
         help_text = getattr(module, 'HELP', '')
         if len(words) == 1:
             sub = groups.add_parser(words[0], help=help_text, description=help_text)
         else:
             if words[0] not in group_parsers:
-                group = groups.add_parser(words[0], help=f'{words[0]} subcommands')
+                names = ', '.join(sorted(members[words[0]]))
+                group = groups.add_parser(words[0], help=f'{words[0]} {{{names}}}')
                 group_parsers[words[0]] = group.add_subparsers(
                     dest='name', metavar='NAME', required=True)
             sub = group_parsers[words[0]].add_parser(
