@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
-from softarm_ros.sim.sensors import Sensor, SensorParams, pressure_sensor_params
+from softarm_ros.sim.sensors import Sensor, SensorParams, board_pressure_sensor_params
 
 CHAMBERS = ('seg1_A', 'seg1_B', 'seg2_A', 'seg2_B')
 PAPER_000_LOAD = 0.294  # N, vertical tip load of paper 000 Fig. 4
@@ -138,8 +138,8 @@ class ArmBench:
         self.plant = PneumaticPlant(pneumatics, n_chambers=len(CHAMBERS),
                                     seed=int(seeds[0].generate_state(1)[0]),
                                     conductance_spread=conductance_spread)
-        full_scale = max(206.8e3, 1.2 * self.plant.params.supply_pressure)
-        self.pressure_sensor = Sensor(pressure_sensor or pressure_sensor_params(full_scale),
+        self.pressure_sensor = Sensor(pressure_sensor or board_pressure_sensor_params(
+                                          self.plant.params.supply_pressure),
                                       seed=int(seeds[1].generate_state(1)[0]))
         self.angle_sensor = Sensor(angle_sensor or SensorParams(noise_std=1e-3),
                                    seed=int(seeds[2].generate_state(1)[0]))

@@ -81,11 +81,10 @@ def build_bench(profile: Mapping[str, Any], seed: int = 0):
     pneumatics = pneumatic_params(profile)
     if 'arm' in profile:
         from softarm_ros.sim.arm import ArmBench
-        from softarm_ros.sim.sensors import SensorParams, pressure_sensor_params
+        from softarm_ros.sim.sensors import SensorParams, board_pressure_sensor_params
 
-        full_scale = max(206.8e3, 1.2 * pneumatics.supply_pressure)
-        pressure = pressure_sensor_params(full_scale, noise_std=float(
-            sim.get('pressure_noise', 300.0)))
+        pressure = board_pressure_sensor_params(pneumatics.supply_pressure,
+                                         float(sim.get('pressure_noise', 300.0)))
         return ArmBench(
             arm_model(profile), pneumatics,
             tip_force=sim.get('tip_force', arm_operating_point(profile)[0]),
@@ -116,7 +115,33 @@ class BenchReading:
     tip: tuple | None = None  # (x, y, heading) true tip [m, m, rad] or None
 
 
-class JointBench:
+class _PlantBench:
+    """What the single-plant benches share: the clipped duty vector and the plant's clock.
+
+    Subclasses set ``n_valves`` and, in ``__init__``, ``self.plant`` (with ``.time`` [s]) and
+    ``self._duty``.
+    """
+
+    n_valves: int
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return self.plant.time
+
+    def set_duty(self, duty) -> None:
+        """Duties 0..1, one per valve (NaN vents); a wrong length raises ``ValueError``."""
+        values = np.asarray(duty, dtype=float).reshape(-1)
+        if values.shape != (self.n_valves,):
+            raise ValueError(f'expected {self.n_valves} duty values, got {values.size}')
+        self._duty = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0)
+
+    def vent(self) -> None:
+        """Every valve to the venting state."""
+        self._duty = np.zeros(self.n_valves)
+
+
+class JointBench(_PlantBench):
     """The rPAM joint bench (paper 002): 2 valves ``[rpam_1, rpam_2]``, chambers, encoder.
 
     A thin adapter of :class:`softarm_ros.sim.joint.JointPlant` (issue 3) to the bench
@@ -130,31 +155,16 @@ class JointBench:
     def __init__(self, profile: Mapping[str, Any], seed: int = 0,
                  pressure_noise: float = 300.0) -> None:
         from softarm_ros.sim.joint import joint_plant_from_profile
-        from softarm_ros.sim.sensors import Sensor, pressure_sensor_params
+        from softarm_ros.sim.sensors import Sensor, board_pressure_sensor_params
 
         self.plant = joint_plant_from_profile(profile, seed=seed)
-        full_scale = max(206.8e3, 1.2 * self.plant.pneumatic_params.supply_pressure)
-        self.pressure_sensor = Sensor(pressure_sensor_params(full_scale,
-                                                             noise_std=pressure_noise),
-                                      seed=seed + 1)
+        self.pressure_sensor = Sensor(board_pressure_sensor_params(
+            self.plant.pneumatic_params.supply_pressure, pressure_noise), seed=seed + 1)
         self._duty = np.full(self.n_valves, 0.5)  # the plant starts at its neutral duty
-
-    @property
-    def time(self) -> float:
-        return self.plant.time
 
     @property
     def true_pressure(self) -> np.ndarray:
         return np.asarray(self.plant.pressures, dtype=float)
-
-    def set_duty(self, duty) -> None:
-        values = np.asarray(duty, dtype=float).reshape(-1)
-        if values.shape != (self.n_valves,):
-            raise ValueError(f'expected {self.n_valves} duty values, got {values.size}')
-        self._duty = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0)
-
-    def vent(self) -> None:
-        self._duty = np.zeros(self.n_valves)
 
     def step(self, duration: float) -> BenchReading:
         angle = self.plant.step(self._duty, duration)
@@ -164,7 +174,7 @@ class JointBench:
                             joint_positions=np.array([angle]))
 
 
-class ExtensorBench:
+class ExtensorBench(_PlantBench):
     """The extensor muscle bench (paper 003): 1 valve, the muscle, an ultrasonic length sensor.
 
     A thin adapter of issue 4's :class:`softarm_ros.sim.extensor.ExtensorPlant`;
@@ -178,31 +188,16 @@ class ExtensorBench:
     def __init__(self, profile: Mapping[str, Any], seed: int = 0,
                  pressure_noise: float = 300.0) -> None:
         from softarm_ros.sim.extensor import ExtensorPlant
-        from softarm_ros.sim.sensors import Sensor, pressure_sensor_params
+        from softarm_ros.sim.sensors import Sensor, board_pressure_sensor_params
 
         self.plant = ExtensorPlant.from_profile(profile, seed=seed)
-        full_scale = max(206.8e3, 1.2 * self.plant.pneumatics.params.supply_pressure)
-        self.pressure_sensor = Sensor(pressure_sensor_params(full_scale,
-                                                             noise_std=pressure_noise),
-                                      seed=seed + 1)
+        self.pressure_sensor = Sensor(board_pressure_sensor_params(
+            self.plant.pneumatics.params.supply_pressure, pressure_noise), seed=seed + 1)
         self._duty = np.zeros(self.n_valves)
-
-    @property
-    def time(self) -> float:
-        return self.plant.time
 
     @property
     def true_pressure(self) -> np.ndarray:
         return np.array([self.plant.pressure])
-
-    def set_duty(self, duty) -> None:
-        values = np.asarray(duty, dtype=float).reshape(-1)
-        if values.shape != (self.n_valves,):
-            raise ValueError(f'expected {self.n_valves} duty values, got {values.size}')
-        self._duty = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0)
-
-    def vent(self) -> None:
-        self._duty = np.zeros(self.n_valves)
 
     def step(self, duration: float) -> BenchReading:
         length = self.plant.step(float(self._duty[0]), duration)

@@ -67,3 +67,13 @@ def pressure_sensor_params(full_scale: float = 206.8e3, bits: int = 10,
     """
     return SensorParams(noise_std=noise_std, resolution=full_scale / ((1 << bits) - 1),
                         lower=0.0, upper=full_scale)
+
+
+def board_pressure_sensor_params(supply_pressure: float, noise_std: float = 300.0
+                                 ) -> SensorParams:
+    """The valve board's pressure sensor for a given supply [Pa gauge].
+
+    A 0–30 psi (206.8 kPa) sensor, or one ranging 20 % above a higher supply, so that a
+    chamber at the supply never saturates the reading.
+    """
+    return pressure_sensor_params(max(206.8e3, 1.2 * supply_pressure), noise_std=noise_std)
