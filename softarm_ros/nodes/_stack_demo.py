@@ -93,7 +93,7 @@ def run_arm_stack(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
     from std_msgs.msg import Float64MultiArray
 
     from softarm_ros.nodes._bringup import Bringup
-    from softarm_ros.nodes._common import BASE_FRAME, COMMAND_QOS, SENSOR_QOS
+    from softarm_ros.nodes._common import COMMAND_QOS, SENSOR_QOS
 
     # Lockstep pauses wall time whenever the machine is slow, so the wall-clock safety timeouts
     # (the sim's watchdog, the controller's silent-sensor vent) are relaxed to match; the
@@ -112,29 +112,10 @@ def run_arm_stack(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
     operator.create_subscription(Float64MultiArray, 'pressure_setpoint', watch.on_setpoint,
                                  COMMAND_QOS)
     goal_pub = operator.create_publisher(PointStamped, 'tip_goal', COMMAND_QOS)
-    stack.executor.add_node(operator)
-    stop = threading.Event()
-
-    def spin() -> None:
-        while not stop.is_set():
-            stack.spin_once(0.05)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
-    results = []
     try:
-        _wait(lambda: goal_pub.get_subscription_count() > 0 and watch.now() > 0.2,
-              WALL_TIMEOUT, 'the stack to come up')
-        for goal in np.asarray(goals, dtype=float):
-            results.append(_drive_to(goal, goal_pub, watch, tolerance, BASE_FRAME))
-            r = results[-1]
-            log(f'  goal ({goal[0] * 1e3:6.1f}, {goal[1] * 1e3:6.1f}) mm: error '
-                f'{r.error * 1e3:.2f} mm, settled in {r.settle_time:.2f} s')
+        results = _drive_goals(stack, operator, goal_pub, watch, goals, tolerance, log,
+                               ready_after=0.2, what='the stack to come up')
     finally:
-        stop.set()
-        spinner.join(timeout=10.0)
-        stack.executor.remove_node(operator)
-        operator.destroy_node()
         stack.shutdown()
     with watch.lock:
         trace = np.array([t[:3] for t in watch.truth])
@@ -167,7 +148,7 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
 
     from softarm_ros.hardware.sim_arduino import from_profile
     from softarm_ros.nodes._bringup import Bringup
-    from softarm_ros.nodes._common import BASE_FRAME, COMMAND_QOS
+    from softarm_ros.nodes._common import COMMAND_QOS
     from softarm_ros.sim.arm import ArmMechanics
     from softarm_ros.sim.bench import arm_model, arm_operating_point, build_bench
 
@@ -206,29 +187,8 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
                     watch.truth.append((now - start, x, y, heading))
 
             operator.create_timer(TRUTH_PERIOD, sample_truth)
-            stack.executor.add_node(operator)
-            stop = threading.Event()
-
-            def spin() -> None:
-                while not stop.is_set():
-                    stack.spin_once(0.05)
-
-            spinner = threading.Thread(target=spin, daemon=True)
-            spinner.start()
-            results = []
-            try:
-                _wait(lambda: goal_pub.get_subscription_count() > 0 and watch.now() > 0.5,
-                      WALL_TIMEOUT, 'the stack and the board to come up')
-                for goal in np.asarray(goals, dtype=float):
-                    results.append(_drive_to(goal, goal_pub, watch, tolerance, BASE_FRAME))
-                    r = results[-1]
-                    log(f'  goal ({goal[0] * 1e3:6.1f}, {goal[1] * 1e3:6.1f}) mm: error '
-                        f'{r.error * 1e3:.2f} mm, settled in {r.settle_time:.2f} s')
-            finally:
-                stop.set()
-                spinner.join(timeout=10.0)
-                stack.executor.remove_node(operator)
-                operator.destroy_node()
+            results = _drive_goals(stack, operator, goal_pub, watch, goals, tolerance, log,
+                                   ready_after=0.5, what='the stack and the board to come up')
         finally:
             if stack is not None:
                 stack.shutdown()
@@ -236,6 +196,42 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
     with watch.lock:
         trace = np.array([t[:3] for t in watch.truth])
     return StackDemoResult(goals=results, trace=trace, tolerance=tolerance)
+
+
+def _drive_goals(stack, operator, goal_pub, watch: _Watch, goals, tolerance: float, log,
+                 ready_after: float, what: str) -> list[GoalResult]:
+    """Spin ``stack`` (with the ``operator`` node added) in a thread and drive every goal.
+
+    Waits until the goal topic has a subscriber and ``watch`` has seen ``ready_after`` s of
+    truth, then sends each goal in turn and logs what was reached; removes and destroys the
+    operator node afterwards (the caller shuts the stack down).
+    """
+    from softarm_ros.nodes._common import BASE_FRAME
+
+    stack.executor.add_node(operator)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            stack.spin_once(0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    results = []
+    try:
+        _wait(lambda: goal_pub.get_subscription_count() > 0 and watch.now() > ready_after,
+              WALL_TIMEOUT, what)
+        for goal in np.asarray(goals, dtype=float):
+            results.append(_drive_to(goal, goal_pub, watch, tolerance, BASE_FRAME))
+            r = results[-1]
+            log(f'  goal ({goal[0] * 1e3:6.1f}, {goal[1] * 1e3:6.1f}) mm: error '
+                f'{r.error * 1e3:.2f} mm, settled in {r.settle_time:.2f} s')
+    finally:
+        stop.set()
+        spinner.join(timeout=10.0)
+        stack.executor.remove_node(operator)
+        operator.destroy_node()
+    return results
 
 
 def _wait(predicate, timeout: float, what: str) -> None:
