@@ -139,7 +139,7 @@ def test_bringup_on_the_simulated_board_over_a_pty_vents_on_sigint(tmp_path):
     vents = [i for i, e in enumerate(log) if e['event'] == 'vent' and e['reason'] == 'host']
     assert vents, 'the board was never told to vent'
     later = [e['duties'] for e in log[vents[-1]:] if e['event'] == 'duties']
-    assert all(max(d) == 0.0 for d in later)
+    assert all(max(d) == 0.0 for d in later), log[max(0, vents[-1] - 8):]
 
 
 def test_launch_files_and_rviz_config_are_well_formed():

@@ -11,9 +11,10 @@ The profile's ``bringup`` section::
 
 Hardware mode picks the bench: ``sim`` keeps ``sim_hardware_node``; ``port`` replaces it with
 ``serial_bridge_node`` (parameter ``port``). Every node receives ``profile`` = the profile's
-path. Shutdown (:meth:`Bringup.shutdown`) vents first: every node with a ``vent()`` method
-stops commanding and publishes all-vent, the executor keeps spinning briefly so the hardware
-receives it, then the nodes are destroyed (the bench/bridge vents its valves on destroy).
+path. Shutdown (:meth:`Bringup.shutdown`) vents first: every controller with a ``vent()``
+method stops commanding and publishes all-vent, the executor keeps spinning briefly so the
+hardware receives it, then the hardware vents itself and the nodes are destroyed (the
+bench/bridge vents its valves again on destroy).
 """
 
 from __future__ import annotations
@@ -151,13 +152,24 @@ class Bringup:
             self.spin_once(min(0.05, max(0.0, end - time.monotonic())))
 
     def shutdown(self) -> None:
-        """Vent, let the hardware hear it, destroy the nodes, shut the context down."""
+        """Vent, let the hardware hear it, destroy the nodes, shut the context down.
+
+        Order matters: the controllers stop first (all-vent commands), the executor spins so
+        the hardware forwards them, and only then does the hardware vent itself. Venting the
+        board first (as node order once allowed) left a window in which a controller's last
+        non-zero command, still in flight, reached the board after its vent.
+        """
         if not self.context.ok():
             return
-        for node in self.nodes.values():
-            if callable(getattr(node, 'vent', None)):
+        ventable = {name: node for name, node in self.nodes.items()
+                    if callable(getattr(node, 'vent', None))}
+        for name, node in ventable.items():
+            if name not in HARDWARE_NODES:
                 node.vent()
         self.spin_for(VENT_SPIN)
+        for name, node in ventable.items():
+            if name in HARDWARE_NODES:
+                node.vent()
         self._destroy()
 
     def _destroy(self) -> None:
