@@ -12,9 +12,12 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 # for every run on the machine: two concurrent runs on one domain see each other's nodes (seen:
 # one run's valve_command stream driving another run's simulator). SOFTARM_TEST_DOMAIN_ID
 # forces a given id.
+# Test domains are 1..60 (never 42, bringup's default for a user's stack); the demo and the
+# benchmarks use 61..100 (softarm_ros.nodes._common.ensure_network_env), so neither can drive
+# the other. All stay within 0..101, the ids whose DDS ports lie below Linux's ephemeral range.
+_pid_domain = 1 + os.getpid() % 60
 os.environ['ROS_DOMAIN_ID'] = os.environ.get('SOFTARM_TEST_DOMAIN_ID',
-                                             str(100 + os.getpid() % 100))
-# Per-process domain ids must stay in the range Fast DDS maps to valid ports (0..232).
-if not 0 <= int(os.environ['ROS_DOMAIN_ID']) <= 232:
-    os.environ['ROS_DOMAIN_ID'] = str(100 + os.getpid() % 100)
+                                             str(43 if _pid_domain == 42 else _pid_domain))
+if not 0 <= int(os.environ['ROS_DOMAIN_ID']) <= 101:
+    os.environ['ROS_DOMAIN_ID'] = str(43 if _pid_domain == 42 else _pid_domain)
 os.environ.setdefault('MPLBACKEND', 'Agg')

@@ -11,7 +11,9 @@ def test_discovery_range_is_localhost():
 
 
 def test_domain_id_is_set_and_valid():
-    assert 0 <= int(os.environ['ROS_DOMAIN_ID']) <= 232
+    # 0..101: DDS ports below Linux's ephemeral range; 42 is left to a user's bringup
+    assert 0 <= int(os.environ['ROS_DOMAIN_ID']) <= 101
+    assert int(os.environ['ROS_DOMAIN_ID']) != 42
 
 
 def test_ci_and_makefile_set_the_rule():

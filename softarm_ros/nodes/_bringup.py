@@ -28,6 +28,7 @@ from softarm_ros.profile import ProfileError, section
 
 HARDWARE_NODES = ('sim_hardware_node', 'serial_bridge_node')
 VENT_SPIN = 0.5  # s of spinning after the vent commands so the hardware sees them
+HARDWARE_VENT_SPIN = 0.1  # s after the hardware's own vent, before the port closes
 # multi-threaded: callbacks in parallel (a slow IK solve does not stall the pressure loop);
 # events: rclpy.experimental.EventsExecutor, one thread, far steadier timers (docs/benchmarks.md)
 EXECUTORS = ('multi-threaded', 'events')
@@ -170,6 +171,9 @@ class Bringup:
         for name, node in ventable.items():
             if name in HARDWARE_NODES:
                 node.vent()
+        # Give the hardware's own vent time on the wire: bytes written to a pseudo-terminal
+        # right before its last descriptor closes can be dropped unread.
+        self.spin_for(HARDWARE_VENT_SPIN)
         self._destroy()
 
     def _destroy(self) -> None:

@@ -58,14 +58,15 @@ NETWORK_DEFAULTS = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID
 def ensure_network_env(environ: dict | None = None, private_domain: bool = False) -> dict:
     """Apply the network rule: discovery on localhost and a domain id, unless already set.
 
-    ``private_domain``: when no ROS_DOMAIN_ID is set, pick one from the process id (150..229)
+    ``private_domain``: when no ROS_DOMAIN_ID is set, pick one from the process id (61..100)
     instead of the shared default 42, so that a self-contained run (the demo, a benchmark)
-    never talks to a bringup already running on this machine. Returns the mapping it changed
-    (``os.environ`` by default). Must run before ``rclpy.init``.
+    never talks to a bringup already running on this machine, nor to a test run (1..60, see
+    test/conftest.py); ids up to 101 keep the DDS ports below Linux's ephemeral range.
+    Returns the mapping it changed (``os.environ`` by default). Must run before ``rclpy.init``.
     """
     env = os.environ if environ is None else environ
     if private_domain:
-        env.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 80))
+        env.setdefault('ROS_DOMAIN_ID', str(61 + os.getpid() % 40))
     for key, value in NETWORK_DEFAULTS.items():
         env.setdefault(key, value)
     return env
