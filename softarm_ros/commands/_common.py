@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import sys
@@ -69,3 +70,29 @@ def fail(message: str, status: int = 1) -> int:
     """Print ``softarm: error: message`` on stderr and return ``status``."""
     print(f'softarm: error: {message}', file=sys.stderr)
     return status
+
+
+def read_csv_columns(path: str, names: Sequence[str]) -> tuple[np.ndarray, ...]:
+    """The named columns of a CSV file with a header, as float arrays (one per name).
+
+    Raises ``ValueError`` naming the problem: unreadable file, missing column, a cell that is
+    not a number, or no data rows.
+    """
+    try:
+        with open(path, newline='', encoding='utf-8') as stream:
+            reader = csv.DictReader(stream)
+            found = set(reader.fieldnames or ())
+            if not set(names) <= found:
+                wanted = ' and '.join(f'"{name}"' for name in names)
+                raise ValueError(f'{path}: needs a header with columns {wanted}, found '
+                                 f'{sorted(found)}')
+            try:
+                rows = [[float(row[name]) for name in names] for row in reader]
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f'{path}: not a number in columns {list(names)}: {exc}') \
+                    from exc
+    except OSError as exc:
+        raise ValueError(f'cannot read {path}: {exc}') from exc
+    if not rows:
+        raise ValueError(f'{path}: no data rows')
+    return tuple(np.array(rows).T)

@@ -8,11 +8,11 @@ columns are ignored. The result is written as an ``extensor`` profile section (Y
 from __future__ import annotations
 
 import argparse
-import csv
 
 import numpy as np
 
-from softarm_ros.commands._common import add_config, add_json, print_json, print_table
+from softarm_ros.commands._common import (add_config, add_json, print_json, print_table,
+                                          read_csv_columns)
 
 COMMAND = ('calibrate', 'extensor')
 HELP = 'fit the extensor length model (paper 003, eq. 1) to a CSV of pressure,length'
@@ -32,18 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def read_pressure_length(path: str) -> tuple[np.ndarray, np.ndarray]:
     """Columns ``pressure`` and ``length`` of a CSV file as float arrays."""
-    try:
-        with open(path, newline='', encoding='utf-8') as stream:
-            rows = list(csv.DictReader(stream))
-    except OSError as exc:
-        raise ValueError(f'cannot read {path}: {exc}') from exc
-    if not rows or not {'pressure', 'length'} <= set(rows[0]):
-        raise ValueError(f'{path}: needs a header with columns "pressure" and "length"')
-    try:
-        return (np.array([float(r['pressure']) for r in rows]),
-                np.array([float(r['length']) for r in rows]))
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f'{path}: non-numeric pressure or length ({exc})') from exc
+    return read_csv_columns(path, ('pressure', 'length'))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,11 +8,11 @@ encoder angles, and fit a 3rd-order polynomial duty = Map(angle). The map is wri
 
 from __future__ import annotations
 
-import csv
 
 import numpy as np
 
-from softarm_ros.commands._common import add_config, add_json, print_json, print_table
+from softarm_ros.commands._common import (add_config, add_json, print_json, print_table,
+                                          read_csv_columns)
 
 COMMAND = ('calibrate', 'feedforward')
 HELP = 'fit the SM+FF feedforward map (duty vs steady joint angle) by a sweep or from a CSV'
@@ -39,19 +39,7 @@ def add_arguments(parser):
 
 def read_pairs(path: str) -> tuple[np.ndarray, np.ndarray]:
     """(duties, angles [rad]) from a CSV with a header naming ``duty`` and ``angle``."""
-    with open(path, newline='', encoding='utf-8') as stream:
-        reader = csv.DictReader(stream)
-        names = set(reader.fieldnames or ())
-        if not {'duty', 'angle'} <= names:
-            raise ValueError(f'{path}: needs columns "duty" and "angle", found {sorted(names)}')
-        try:
-            rows = [(float(r['duty']), float(r['angle'])) for r in reader]
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f'{path}: not a number: {exc}') from exc
-    if not rows:
-        raise ValueError(f'{path}: no data rows')
-    pairs = np.array(rows)
-    return pairs[:, 0], pairs[:, 1]
+    return read_csv_columns(path, ('duty', 'angle'))
 
 
 def run(args) -> int:

@@ -13,12 +13,12 @@ The shipped model was made with:
 from __future__ import annotations
 
 import argparse
-import csv
 from dataclasses import replace
 
 import numpy as np
 
-from softarm_ros.commands._common import add_config, add_json, print_json, print_table
+from softarm_ros.commands._common import (add_config, add_json, print_json, print_table,
+                                          read_csv_columns)
 
 COMMAND = ('train', 'narma')
 HELP = 'train the NARMA-L2 extensor length controller (paper 003, sec. 4)'
@@ -41,18 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def read_duty_length(path: str) -> tuple[np.ndarray, np.ndarray]:
     """A log's (duties (N,), lengths (N + 1,)): row k's duty led to row k's length."""
-    try:
-        with open(path, newline='', encoding='utf-8') as stream:
-            rows = list(csv.DictReader(stream))
-    except OSError as exc:
-        raise ValueError(f'cannot read {path}: {exc}') from exc
-    if not rows or not {'duty', 'length'} <= set(rows[0]):
-        raise ValueError(f'{path}: needs a header with columns "duty" and "length"')
-    try:
-        duty = np.array([float(r['duty']) for r in rows])
-        length = np.array([float(r['length']) for r in rows])
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f'{path}: non-numeric duty or length ({exc})') from exc
+    duty, length = read_csv_columns(path, ('duty', 'length'))
     # Row k holds the duty applied before the length was read: pair duty k with length
     # k-1 before and length k after; the first length has no known predecessor.
     return duty[1:], length
