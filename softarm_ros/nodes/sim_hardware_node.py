@@ -38,6 +38,7 @@ from softarm_ros.nodes._common import (BASE_FRAME, COMMAND_QOS, ERROR, OK, SENSO
 from softarm_ros.sim.bench import build_bench, hardware_limits
 
 DIAGNOSTIC_PERIOD = 1.0  # s, wall
+SILENCE_CHECKS = 4  # lockstep: silence checks per lockstep_timeout
 
 
 class SimHardwareNode(SoftarmNode):
@@ -111,8 +112,11 @@ class SimHardwareNode(SoftarmNode):
         # The pacing timer starts armed: its first tick takes the first step (nobody has a
         # reading to answer yet); afterwards it is re-armed only for a command that came early.
         self._pace_timer = self.create_timer(self.step_period, self._on_pace)
+        # The silence check runs four times per timeout so that a silent controller costs
+        # 1-1.25 timeouts per step (checking once per timeout, jitter made it up to 2).
         self._timers = [self._pace_timer,
-                        self.create_timer(self.params['lockstep_timeout'], self._on_silence)]
+                        self.create_timer(self.params['lockstep_timeout'] / SILENCE_CHECKS,
+                                          self._on_silence)]
 
     # -- inputs -------------------------------------------------------------------------
     def on_valve_command(self, msg: Float64MultiArray) -> None:
