@@ -90,7 +90,8 @@ def test_sigint_vents_and_exits_cleanly():
     assert 'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST' in log
     seen = re.search(r'last valve_command seen \[([^\]]*)\]', log)
     assert seen, log
-    np.testing.assert_array_equal([float(v) for v in seen.group(1).split(',')], 0.0)
+    np.testing.assert_array_equal([float(v) for v in seen.group(1).split(',')], 0.0,
+                                  err_msg=log)
     np.testing.assert_array_equal(valves.last().data, 0.0)
 
 

@@ -28,6 +28,7 @@ from softarm_ros.profile import ProfileError, section
 
 HARDWARE_NODES = ('sim_hardware_node', 'serial_bridge_node')
 VENT_SPIN = 0.5  # s of spinning after the vent commands so the hardware sees them
+VENT_SPIN_MAX = 3.0  # s: longest wait for the hardware to have seen an all-vent command
 HARDWARE_VENT_SPIN = 0.1  # s after the hardware's own vent, before the port closes
 # multi-threaded: callbacks in parallel (a slow IK solve does not stall the pressure loop);
 # events: rclpy.experimental.EventsExecutor, one thread, far steadier timers (docs/benchmarks.md)
@@ -158,7 +159,9 @@ class Bringup:
         Order matters: the controllers stop first (all-vent commands), the executor spins so
         the hardware forwards them, and only then does the hardware vent itself. Venting the
         board first (as node order once allowed) left a window in which a controller's last
-        non-zero command, still in flight, reached the board after its vent.
+        non-zero command, still in flight, reached the board after its vent. The spin lasts
+        ``VENT_SPIN`` and then goes on (up to ``VENT_SPIN_MAX``) until every hardware node's
+        last command is all-vent, so a loaded machine does not cut it short.
         """
         if not self.context.ok():
             return
@@ -168,6 +171,13 @@ class Bringup:
             if name not in HARDWARE_NODES:
                 node.vent()
         self.spin_for(VENT_SPIN)
+        deadline = time.monotonic() + VENT_SPIN_MAX - VENT_SPIN
+        while not self._hardware_saw_vent() and time.monotonic() < deadline:
+            self.spin_once(0.05)
+        if not self._hardware_saw_vent():
+            next(iter(self.nodes.values())).get_logger().warning(
+                f'the hardware did not see an all-vent command within {VENT_SPIN_MAX} s; '
+                'it vents itself now')
         for name, node in ventable.items():
             if name in HARDWARE_NODES:
                 node.vent()
@@ -175,6 +185,14 @@ class Bringup:
         # right before its last descriptor closes can be dropped unread.
         self.spin_for(HARDWARE_VENT_SPIN)
         self._destroy()
+
+    def _hardware_saw_vent(self) -> bool:
+        """True when no hardware node's last ``valve_command`` has a non-zero duty."""
+        for name in HARDWARE_NODES:
+            last = getattr(self.nodes.get(name), 'last_command', None)
+            if last is not None and any(value != 0.0 for value in last):
+                return False
+        return True
 
     def _destroy(self) -> None:
         import rclpy

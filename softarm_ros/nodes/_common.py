@@ -20,10 +20,12 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -33,6 +35,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
+from std_msgs.msg import Float64MultiArray
 
 DEFAULT_NAMESPACE = '/softarm'
 DIAGNOSTICS_TOPIC = '/diagnostics'
@@ -370,14 +373,48 @@ class SoftarmNode(Node):
 class ValveCommandingNode(SoftarmNode):
     """A controller that publishes ``valve_command``: it leaves the valves venting.
 
-    Subclasses implement :meth:`vent` (stop controlling; publish all-vent now and on every
-    later step). Bringup calls it before shutting down; :meth:`destroy_node` calls it too, so a
+    Subclasses create :attr:`command_pub` with :meth:`create_command_publisher`, send every
+    duty through :meth:`publish_duty` and may extend :meth:`on_vent` (reset their state).
+    :meth:`vent` stops controlling for good: it publishes all-vent, and every later
+    :meth:`publish_duty` sends zeros. A lock makes the two atomic with each other, so a control
+    step running on another executor thread cannot publish a non-zero duty after the vent.
+    Bringup calls :meth:`vent` before shutting down; :meth:`destroy_node` calls it too, so a
     controller run on its own also vents on the way out.
     """
 
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.stopped = False  # after vent(): only all-vent commands go out
+        self._command_lock = threading.Lock()
+        self.command_pub = None
+
+    def create_command_publisher(self) -> None:
+        """The ``valve_command`` publisher (reliable, a short queue: every command matters)."""
+        self.command_pub = self.create_publisher(Float64MultiArray, 'valve_command',
+                                                 COMMAND_QOS)
+
+    def publish_duty(self, duty) -> None:
+        """Publish ``valve_command``: ``duty`` (0..1 per valve) clipped to ``0..max_duty``.
+
+        After :meth:`vent` every value is replaced by 0 (the valve's venting state).
+        """
+        duty = np.clip(np.atleast_1d(np.asarray(duty, dtype=float)), 0.0,
+                       self.params['max_duty'])
+        with self._command_lock:
+            if self.stopped:
+                duty = np.zeros_like(duty)
+            self.last_duty = duty
+            self.command_pub.publish(Float64MultiArray(data=[float(v) for v in duty]))
+
+    def on_vent(self) -> None:
+        """Hook run under the command lock when :meth:`vent` stops the controller."""
+
     def vent(self) -> None:
-        """Stop controlling and command every valve to the venting state."""
-        raise NotImplementedError
+        """Stop controlling and command every valve to the venting state, now and later."""
+        with self._command_lock:
+            self.stopped = True
+            self.on_vent()
+        self.publish_duty(np.zeros_like(np.atleast_1d(self.last_duty), dtype=float))
 
     def destroy_node(self) -> None:
         """Vent, then destroy the node."""

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64
 
 from softarm_ros.nodes._common import (COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN, Param,
                                        ValveCommandingNode, run_node, stamp_seconds)
@@ -75,10 +75,8 @@ class JointControllerNode(ValveCommandingNode):
         self.angle: float | None = None
         self._last_stamp: float | None = None
         self._last_reading_wall = time.monotonic()
-        self.stopped = False
         self.last_duty = np.zeros(2)
-        self.command_pub = self.create_publisher(Float64MultiArray, 'valve_command',
-                                                 COMMAND_QOS)
+        self.create_command_publisher()
         self.create_subscription(Float64, 'setpoint', self.on_setpoint, COMMAND_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
         if self.params['rate'] > 0.0:
@@ -153,11 +151,6 @@ class JointControllerNode(ValveCommandingNode):
         duty = self.controller.update(self.setpoint, self.angle, dt)
         self.publish_duty(antagonistic_duties(duty))
 
-    def publish_duty(self, duties: np.ndarray) -> None:
-        duties = np.clip(duties, 0.0, self.params['max_duty'])
-        self.last_duty = duties
-        self.command_pub.publish(Float64MultiArray(data=[float(v) for v in duties]))
-
     def on_diagnostic_timer(self) -> None:
         silent = self.angle is None or time.monotonic() - self._last_reading_wall > 1.0
         level = WARN if silent else OK
@@ -166,11 +159,6 @@ class JointControllerNode(ValveCommandingNode):
                                 setpoint=self.setpoint, angle=self.angle,
                                 duty=self.last_duty.tolist())
         self.diagnostics.publish()
-
-    def vent(self) -> None:
-        """Stop controlling: both valves vent now and on every later step."""
-        self.stopped = True
-        self.publish_duty(np.zeros(2))
 
 
 NODE = JointControllerNode  # what `softarm bringup` instantiates

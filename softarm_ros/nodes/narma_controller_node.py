@@ -19,8 +19,9 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64
 
 from softarm_ros.nodes._common import (COMMAND_QOS, ERROR, OK, SENSOR_QOS, WARN, Param,
                                        ValveCommandingNode, run_node, stamp_seconds)
@@ -71,10 +72,8 @@ class NarmaControllerNode(ValveCommandingNode):
         self.length: float | None = None
         self._last_update_stamp: float | None = None
         self._last_reading_wall = time.monotonic()
-        self.stopped = False
-        self.last_duty = 0.0
-        self.command_pub = self.create_publisher(Float64MultiArray, 'valve_command',
-                                                 COMMAND_QOS)
+        self.last_duty = np.zeros(1)
+        self.create_command_publisher()
         self.create_subscription(Float64, 'setpoint', self.on_setpoint, COMMAND_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
         if not self.params['event_mode']:
@@ -134,22 +133,12 @@ class NarmaControllerNode(ValveCommandingNode):
             return
         self.publish_duty(duty)
 
-    def publish_duty(self, duty: float) -> None:
-        duty = min(max(float(duty), 0.0), self.params['max_duty'])
-        self.last_duty = duty
-        self.command_pub.publish(Float64MultiArray(data=[duty]))
-
     def on_diagnostic_timer(self) -> None:
         silent = self.length is None or time.monotonic() - self._last_reading_wall > 2.0
         level, message = (ERROR, 'no length readings') if silent else (OK, 'control')
         self.diagnostics.update(level, message, setpoint=self.setpoint, length=self.length,
-                                duty=self.last_duty)
+                                duty=float(self.last_duty[0]))
         self.diagnostics.publish()
-
-    def vent(self) -> None:
-        """Stop controlling: the valve vents now and at every later step."""
-        self.stopped = True
-        self.publish_duty(0.0)
 
 
 NODE = NarmaControllerNode  # what `softarm bringup` instantiates

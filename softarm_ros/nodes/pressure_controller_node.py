@@ -61,9 +61,7 @@ class PressureControllerNode(ValveCommandingNode):
         self.setpoint = np.zeros(self.n)
         self.last_duty = np.zeros(self.n)
         self._last_reading = time.monotonic()
-        self.stopped = False  # after vent(): only all-vent commands go out
-        self.command_pub = self.create_publisher(Float64MultiArray, 'valve_command',
-                                                 COMMAND_QOS)
+        self.create_command_publisher()
         self.create_subscription(Float64MultiArray, 'pressure_setpoint', self.on_setpoint,
                                  COMMAND_QOS)
         self.create_subscription(Float64MultiArray, 'pressure', self.on_pressure, SENSOR_QOS)
@@ -111,12 +109,6 @@ class PressureControllerNode(ValveCommandingNode):
         duty = self.controller.update(self.setpoint, self.filter.update(values, dt), dt)
         self.publish_duty(duty)
 
-    def publish_duty(self, duty: np.ndarray) -> None:
-        """Publish ``valve_command`` (clipped to 0..max_duty)."""
-        duty = np.clip(duty, 0.0, self.params['max_duty'])
-        self.last_duty = duty
-        self.command_pub.publish(Float64MultiArray(data=[float(v) for v in duty]))
-
     def on_diagnostic_timer(self) -> None:
         """Vent if the readings went silent; publish the status."""
         silent = time.monotonic() - self._last_reading > self.params['sensor_timeout']
@@ -128,12 +120,10 @@ class PressureControllerNode(ValveCommandingNode):
                                 duty=self.last_duty.tolist())
         self.diagnostics.publish()
 
-    def vent(self) -> None:
-        """Stop controlling: publish an all-vent command now and on every later reading."""
-        self.stopped = True
+    def on_vent(self) -> None:
+        """Stopped for good (:meth:`vent`): forget the setpoints and the integrators."""
         self.setpoint = np.zeros(self.n)
         self.controller.reset()
-        self.publish_duty(np.zeros(self.n))
 
 
 NODE = PressureControllerNode  # what `softarm bringup` instantiates

@@ -76,6 +76,7 @@ class SerialBridgeNode(LifecycleNode):
         self._last_fault: p.Fault | None = None
         self._faults = 0
         self._rejected_commands = 0
+        self.last_command: list[float] | None = None  # duties last forwarded to the board
         self._last_tx = 0.0
         self._last_diag = 0.0
         self._last_level = None
@@ -292,6 +293,7 @@ class SerialBridgeNode(LifecycleNode):
         duties = np.clip(np.nan_to_num(duties, nan=0.0, posinf=0.0, neginf=0.0), 0.0,
                          self._max_duty)
         transport.send(p.ValveCommand(duties=tuple(duties)))
+        self.last_command = duties.tolist()
         self._last_tx = time.monotonic()
 
     def _on_vent(self, request, response):
