@@ -20,6 +20,7 @@ pytestmark = [pytest.mark.hardware, pytest.mark.firmware]
 PWM_REL_TOL = 0.02  # acceptance: frequency within 2 % of configured, duty within 2 % of command
 VENT_BOUND = 0.25  # s, acceptance: vent within 250 ms of the last valid frame
 DUTIES = (0.25, 0.5, 0.1, 0.75)
+RIPPLE_BOUND = 2e3  # Pa peak to peak of the reported mean (raw samples: ~10 kPa)
 LIMITS = (200e3,) * 4  # Pa: over-pressure venting out of the way of the PWM and watchdog tests
 
 
@@ -45,7 +46,7 @@ def test_hello_handshake(board, host):  # noqa: F811
     assert (hello.n_valves, hello.n_sensors, hello.n_encoders) == (4, 4, 1)
     assert hello.pwm_frequency == 30.0 and hello.watchdog_ms == 200
     assert hello.name == board.name
-    assert hello.firmware_version == (1, 0, 0)
+    assert hello.firmware_version == (1, 1, 0)
 
 
 @pytest.mark.parametrize('pwm_frequency', [30.0, 10.0])
@@ -77,6 +78,22 @@ def test_sensor_values_reported(board, host):  # noqa: F811
     assert measured[1] < 1e3 and measured[3] < 1e3
     times = [r.board_time_us for r in reports]
     assert all(np.diff(times) > 0)  # the board clock runs forward
+
+
+def test_reported_pressure_is_the_pwm_period_mean(board, host):  # noqa: F811
+    """A held duty of 0.5 at 30 Hz ripples the chamber by about 10 kPa peak to peak on both
+    plants (harness: P (1 - e^(-T/2tau))^2 / (1 - e^(-T/tau)) = 11 kPa for 200 kPa, tau 150
+    ms, T 33 ms); the reports, means over the last complete PWM period, must not show it.
+    Truth: a ripple-free mean varies only by sensor noise and ADC counts (202 Pa each)."""
+    configure(board, host)
+    duties = (0.5, 0.0, 0.0, 0.0)
+    host.keep_alive(2.5, lambda: p.ValveCommand(duties=duties))
+    reports = [m for m in host.received if isinstance(m, p.SensorReport)][-60:]
+    assert len(reports) == 60
+    chamber = np.array([r.pressures[0] for r in reports])
+    assert np.ptp(chamber) < RIPPLE_BOUND, np.ptp(chamber)
+    np.testing.assert_allclose(chamber.mean(), board.expected_pressure(duties)[0],
+                               atol=board.pressure_atol)
 
 
 def test_vents_within_bound_of_last_valid_frame(board, host):  # noqa: F811
@@ -156,7 +173,7 @@ def test_firmware_pressure_scale(board, host):  # noqa: F811
     for volts in (0.5, 1.25, 2.5):
         board.board.set_sensor_voltage(2, volts)
         board.board.mark()  # stdin is handled in order: the voltage is pinned by now
-        host.keep_alive(0.05)  # a few ADC rounds
+        host.keep_alive(0.15)  # more than a PWM period: the reported mean holds only V
         host.send(p.Heartbeat())
         seq = host.seq - 1
         report = host.wait_for(p.SensorReport, timeout=3.0,

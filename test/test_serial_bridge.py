@@ -9,13 +9,11 @@ rise; a second process cannot open the port. Every wait has a timeout.
 
 import itertools
 import os
-import select
 import signal
 import subprocess
 import sys
 import threading
 import time
-import tty
 
 import numpy as np
 import pytest
@@ -34,6 +32,7 @@ from softarm_ros.hardware.board import HardwareParams
 from softarm_ros.hardware.sim_arduino import SimArduino
 from softarm_ros.hardware.transport import INCOMPATIBLE, SerialTransport
 from softarm_ros.nodes.serial_bridge_node import SerialBridgeNode, autostart
+from noisy_link import CorruptingRelay
 
 pytestmark = [pytest.mark.ros, pytest.mark.hardware]
 
@@ -355,62 +354,6 @@ def test_profile_gives_the_limits(ros, tmp_path):
         assert node.describe_parameter('max_pressure').read_only
     finally:
         node.destroy_node()
-
-
-class CorruptingRelay:
-    """pty-to-pty relay between the bridge and the board that corrupts bytes at ``rate``."""
-
-    def __init__(self, rate=1e-3, seed=0):
-        self.rate = rate
-        self.rng = np.random.default_rng(seed)
-        self.corrupted = 0
-        self.relayed = 0
-        self.sent_commands = set()  # duties of every ValveCommand the bridge wrote, uncorrupted
-        self._clean = p.FrameDecoder()
-        self._stop = threading.Event()
-
-    def start(self, board_link):
-        self.board = os.open(board_link, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-        tty.setraw(self.board)
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        os.set_blocking(self.master, False)
-        self.link = board_link + '.noisy'
-        os.symlink(os.ttyname(self.slave), self.link)
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-        return self.link
-
-    def _corrupt(self, data):
-        arr = np.frombuffer(data, np.uint8).copy()
-        hit = self.rng.random(arr.size) < self.rate
-        arr[hit] ^= self.rng.integers(1, 256, int(hit.sum()), dtype=np.uint8)
-        self.corrupted += int(hit.sum())
-        self.relayed += arr.size
-        return arr.tobytes()
-
-    def _run(self):
-        pair = {self.board: self.master, self.master: self.board}
-        while not self._stop.is_set():
-            ready, _, _ = select.select(list(pair), [], [], 0.01)
-            for fd in ready:
-                try:
-                    data = os.read(fd, 4096)
-                    if data:
-                        if fd == self.master:  # bridge -> board, before the noise
-                            self.sent_commands.update(
-                                m.duties for m in self._clean.feed(data)
-                                if isinstance(m, p.ValveCommand))
-                        os.write(pair[fd], self._corrupt(data))
-                except (BlockingIOError, OSError):
-                    pass
-
-    def stop(self):
-        self._stop.set()
-        self.thread.join(2.0)
-        os.unlink(self.link)
-        for fd in (self.board, self.master, self.slave):
-            os.close(fd)
 
 
 def _noise_run(ros, tmp_path, duration):

@@ -3,7 +3,7 @@
 #define SOFTARM_CONFIG_H
 
 #define FIRMWARE_MAJOR 1
-#define FIRMWARE_MINOR 0
+#define FIRMWARE_MINOR 1  /* 1.1: reports are PWM-period means */
 #define FIRMWARE_PATCH 0
 
 #ifndef N_VALVES

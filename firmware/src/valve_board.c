@@ -10,7 +10,9 @@
  *    90 % of the limit; commands for that chamber are overridden meanwhile;
  *  - VENT vents everything until the next VALVE_COMMAND;
  *  - a report goes out when asked for (or when report_period_ms has passed) and the
- *    transmit buffer is empty;
+ *    transmit buffer is empty; its pressures are the mean of every sample of the last
+ *    complete PWM period (8 phase slots), which cancels the PWM ripple; the over-pressure
+ *    rule uses each sample as it is converted;
  *  - the AVR hardware watchdog (250 ms) resets a hung main loop; MCUSR is saved and the
  *    watchdog disabled in .init3, before main, as boards with old bootloaders require.
  */
@@ -170,7 +172,9 @@ static struct {
 } config;
 
 static uint16_t commanded[N_VALVES];
-static int32_t pressure[N_SENSORS > 0 ? N_SENSORS : 1];
+#if N_SENSORS > 0
+static int32_t pressure[N_SENSORS]; /* latest sample per chamber [Pa] */
+#endif
 static uint8_t watchdog_tripped = 1; /* no host yet: vented until the first command */
 static uint8_t vented_by_host, configured, overpressure;
 static uint32_t last_valid_ms, last_report_ms;
@@ -247,6 +251,10 @@ static void send_config_report(void)
     send_frame(MSG_CONFIG_REPORT, payload, 7 + 4 * N_SENSORS);
 }
 
+#if N_SENSORS > 0
+static int32_t reported_pressure(uint8_t i);
+#endif
+
 static void send_report(void)
 {
     uint8_t payload[11 + 1 + 4 * N_SENSORS + 1 + 4 * N_ENCODERS];
@@ -260,8 +268,10 @@ static void send_report(void)
     put_u16(q + 9, rx_gaps);
     q += 11;
     *q++ = N_SENSORS;
+#if N_SENSORS > 0
     for (uint8_t i = 0; i < N_SENSORS; i++, q += 4)
-        put_u32(q, (uint32_t)pressure[i]);
+        put_u32(q, (uint32_t)reported_pressure(i));
+#endif
     *q++ = N_ENCODERS;
 #if N_ENCODERS > 0
     for (uint8_t e = 0; e < N_ENCODERS; e++, q += 4) {
@@ -421,6 +431,54 @@ static void receive_byte(uint8_t byte)
 #if N_SENSORS > 0
 static uint8_t adc_channel;
 
+/* Period mean: one PWM period is split into AVERAGE_SLOTS phase slots (the top bits of
+ * pwm_phase). Samples of the slot in progress accumulate in acc_*; when the phase leaves a
+ * slot, its sums replace that slot's sums of the previous period. The stored slots then
+ * always cover exactly the last complete period, so the reported mean holds no PWM ripple
+ * (whatever the duty) and lags the chamber by about half a period plus one slot. */
+#define AVERAGE_SLOTS 8 /* power of two */
+#define SLOT_SHIFT 29   /* 32 - log2(AVERAGE_SLOTS) */
+#define SLOT_MAX_SAMPLES 2500 /* 8 full slots of 206800 Pa still fit a uint32 sum */
+static uint32_t slot_sum[N_SENSORS][AVERAGE_SLOTS]; /* Pa, pressures are never negative */
+static uint16_t slot_count[N_SENSORS][AVERAGE_SLOTS];
+static uint32_t acc_sum[N_SENSORS];
+static uint16_t acc_count[N_SENSORS];
+static uint8_t current_slot;
+
+static uint8_t phase_slot(void)
+{
+    uint32_t phase;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { phase = pwm_phase; }
+    return (uint8_t)(phase >> SLOT_SHIFT);
+}
+
+/* Close the slot in progress (and any the loop skipped, as empty) when the phase moved on. */
+static void average_advance(uint8_t slot)
+{
+    while (current_slot != slot) {
+        for (uint8_t i = 0; i < N_SENSORS; i++) {
+            slot_sum[i][current_slot] = acc_sum[i];
+            slot_count[i][current_slot] = acc_count[i];
+            acc_sum[i] = 0;
+            acc_count[i] = 0;
+        }
+        current_slot = (uint8_t)((current_slot + 1) & (AVERAGE_SLOTS - 1));
+    }
+}
+
+/* The reported pressure of channel i [Pa]: the last period's mean (the latest sample until
+ * a first slot has completed). */
+static int32_t reported_pressure(uint8_t i)
+{
+    uint32_t sum = 0;
+    uint16_t count = 0;
+    for (uint8_t k = 0; k < AVERAGE_SLOTS; k++) {
+        sum += slot_sum[i][k];
+        count += slot_count[i][k];
+    }
+    return count ? (int32_t)(sum / count) : pressure[i];
+}
+
 static void adc_start(uint8_t channel)
 {
     ADMUX = _BV(REFS0) | (channel & 0x07); /* AVcc reference */
@@ -442,6 +500,11 @@ static void adc_poll(void)
     uint8_t i = adc_channel;
     int32_t pa = (int32_t)counts * PRESSURE_FULL_SCALE_PA / 1023;
     pressure[i] = pa;
+    average_advance(phase_slot());
+    if (acc_count[i] < SLOT_MAX_SAMPLES) { /* reached only below ~0.5 Hz with 1 sensor */
+        acc_sum[i] += (uint32_t)pa;
+        acc_count[i]++;
+    }
     uint8_t bit = 1 << i;
     int32_t limit = config.max_pressure[i];
     if (!(overpressure & bit) && pa > limit) {

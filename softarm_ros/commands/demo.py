@@ -1,12 +1,14 @@
 """``softarm demo``: the full stack in simulation (``make demo``), or the model demo alone.
 
-Default: bring up the two-segment arm in simulation (sim_hardware_node, pressure controller,
-ik_node, shape_node in one process), send the Fig. 4-like tip goals of paper 000 with the
-0.294 N load modelled, wait for each to settle, print goal / reached tip / error / settle time
-and save ``out/demo_arm_stack.png``; then run the rPAM joint with SM and SM+FF on a sine
-(issue 3's simulation) and print amplitude and phase. Exit 0 only if every goal was reached
-within ``--tolerance``. Sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID if
-unset. The stack logic lives in :mod:`softarm_ros.nodes._stack_demo`.
+Default: bring up the two-segment arm with ``--port`` on the simulated Arduino (serial_bridge_node
+over a real pseudo-terminal, pressure controller, ik_node, shape_node in one process, real
+time), send the Fig. 4-like tip goals of paper 000 with the 0.294 N load modelled, wait for
+each to settle, print goal / reached tip / error / settle time and save
+``out/demo_arm_stack.png``; then run the rPAM joint with SM and SM+FF on a sine (issue 3's
+simulation) and print amplitude and phase. ``--hardware sim`` swaps the link for the lockstep
+sim_hardware_node (faster than real time, settle times in simulated seconds). Exit 0 only if
+every goal was reached within ``--tolerance-mm``. Sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+and a ROS_DOMAIN_ID if unset. The stack logic lives in :mod:`softarm_ros.nodes._stack_demo`.
 
 ``--model-only``: the model demonstration (FK under the dead load, IK with and without gravity
 compensation; :mod:`softarm_ros.arm_demo`), no ROS.
@@ -35,10 +37,10 @@ def add_arguments(parser):
     parser.add_argument('--tolerance-mm', type=float, default=TOLERANCE * 1e3, metavar='MM',
                         help=f'goal tolerance of the true tip (default {TOLERANCE * 1e3:g} mm)')
     parser.add_argument('--skip-joint', action='store_true', help='skip the rPAM joint part')
-    parser.add_argument('--board', action='store_true',
-                        help='drive the arm through serial_bridge_node and the simulated '
-                             'Arduino on a pseudo-terminal, in real time (default: the '
-                             'lockstep sim_hardware_node, faster than real time)')
+    parser.add_argument('--hardware', choices=('board', 'sim'), default='board',
+                        help='board (default): serial_bridge_node and the simulated Arduino '
+                             'on a pseudo-terminal, in real time; sim: the lockstep '
+                             'sim_hardware_node, faster than real time')
     add_json(parser)
 
 
@@ -68,11 +70,12 @@ def run_stack_demo(args) -> int:
     goals = demo_targets(PlanarArm.from_dict(arm_section), load)
     tolerance = args.tolerance_mm * 1e-3
     log = (lambda *a, **k: None) if args.json else print
-    where = ('the serial bridge and the simulated Arduino (real time)' if args.board
-             else 'simulation')
+    board = args.hardware == 'board'
+    where = ('the serial bridge and the simulated Arduino (real time)' if board
+             else 'the lockstep simulated bench')
     log(f'Two-segment arm, full stack through {where}: {len(goals)} tip goals (paper 000 '
         f'Fig. 4-like), dead load ({load[0]:g}, {load[1]:g}) N modelled')
-    if args.board:
+    if board:
         result = run_arm_stack_on_board(profile, goals, tolerance=tolerance, log=log)
     else:
         result = run_arm_stack(profile, goals, tolerance=tolerance, log=log)
@@ -104,6 +107,8 @@ def run_stack_demo(args) -> int:
                     'predicted_error': [g.predicted_error for g in result.goals],
                     'settle_time': [g.settle_time for g in result.goals],
                     'tolerance': tolerance, 'joint': joint, 'elapsed': elapsed,
+                    'hardware': args.hardware,
+                    'link': {k: v for k, v in result.link.items() if k != 'applied'},
                     'plot': str(plot_path) if plot_path else None,
                     'joint_plot': str(joint_plot) if joint_plot else None, 'ok': result.ok})
     else:
@@ -112,7 +117,7 @@ def run_stack_demo(args) -> int:
                                   'pred. err mm', 'settle s', 'reached'])
         if plot_path:
             print(f'plot: {plot_path}')
-        clock = 'wall' if args.board else 'simulated'
+        clock = 'wall' if board else 'simulated'
         print(f'{"all" if result.ok else "NOT all"} goals reached within {args.tolerance_mm:g} '
               f'mm (settle times in {clock} seconds)')
         if joint is not None:

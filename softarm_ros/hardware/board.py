@@ -47,7 +47,7 @@ class HardwareParams:
     pressure_full_scale: float = 206.8e3  # Pa at ADC count 1023 (0-30 psi sensor, 0-5 V)
     pressure_noise: float = 300.0  # Pa, standard deviation (simulated board only)
     encoder_counts_per_revolution: int = 4096
-    firmware_version: tuple[int, int, int] = (1, 0, 0)
+    firmware_version: tuple[int, int, int] = (1, 1, 0)
 
     def __post_init__(self) -> None:
         if not 1 <= self.valves <= protocol.MAX_CHANNELS:

@@ -13,7 +13,8 @@ rules are those of ``firmware/src/valve_board.c`` (docs/protocol.md, "Board beha
 * Vent vents everything until the next ValveCommand; a ValveCommand of the wrong length is
   refused with FAULT_BAD_COMMAND; a bad Config with FAULT_CONFIG_REJECTED;
 * a report goes out when one is asked for (or the report period has passed) and the
-  transmitter is idle.
+  transmitter is idle; its pressures are the mean over the last complete PWM period
+  (:mod:`softarm_ros.hardware.period_mean`), the over-pressure rule acts on every sample.
 
 A pty has no baud rate, so the board models its UART: each byte takes 10 bits / baud on the
 wire in both directions (a received chunk is processed when its last byte would have arrived,
@@ -42,12 +43,14 @@ import numpy as np
 
 from softarm_ros.hardware import protocol as p
 from softarm_ros.hardware.board import HardwareParams, validate_config
+from softarm_ros.hardware.period_mean import PeriodMean
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
 from softarm_ros.sim.sensors import Sensor, pressure_sensor_params
 
 ADC_MAX = 1023  # 10-bit ADC full scale count
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
 LOOP_PERIOD = 0.001  # s, the board's main-loop pass (the firmware's is shorter)
+SAMPLE_STEPS = 2  # plant steps (0.25 ms) between ADC samples of a chamber (firmware: ~0.45 ms)
 MAX_CATCH_UP = 0.005  # s of plant time per pass: a loaded host slows the physics, not the link
 RESET_POWER_ON = 0x01  # MCUSR PORF
 RESET_WATCHDOG = 0x08  # MCUSR WDRF
@@ -135,6 +138,7 @@ class SimArduino:
         self._config = hw.config_message()
         self._effective = np.zeros(hw.valves)
         self._pressures = np.zeros(hw.sensors)
+        self._pressure_integral = np.zeros(hw.valves)  # Pa s of the true chamber pressures
         self._boot(RESET_POWER_ON)
 
     # --- lifecycle -----------------------------------------------------------------------------
@@ -197,7 +201,24 @@ class SimArduino:
 
     @property
     def pressures(self) -> np.ndarray:
-        """Last sampled chamber pressures [Pa] (as reported)."""
+        """Chamber pressures as the next report gives them [Pa]: the last PWM period's mean."""
+        with self._lock:
+            return self._average.mean()
+
+    @property
+    def pressure_integral(self) -> tuple[float, np.ndarray]:
+        """(plant time [s], integral of the true chamber pressures over it [Pa s]).
+
+        The difference of two readings over their time difference is the chamber's mean
+        pressure in between, ripple and all — a truth for the demo and tests that must not
+        alias the PWM by sampling the instantaneous pressure.
+        """
+        with self._lock:
+            return self.plant.time, self._pressure_integral.copy()
+
+    @property
+    def samples(self) -> np.ndarray:
+        """The latest single ADC sample of each chamber [Pa] (what over-pressure acts on)."""
         with self._lock:
             return self._pressures.copy()
 
@@ -259,6 +280,7 @@ class SimArduino:
         self._decoder = p.FrameDecoder()
         self._config = hw.config_message()
         self.plant.set_pwm_frequency(hw.pwm_frequency)
+        self._average = PeriodMean(hw.sensors)  # RAM is cleared by a reset
         self._t0 = time.monotonic()
         self._state.last_valid = self._state.last_report = self._t0  # first report after a period
         self._apply(self._t0)
@@ -363,33 +385,53 @@ class SimArduino:
             self._fault(p.FAULT_TEST, now, value=message.mode)
         self._apply(now)
 
-    def _sample(self, now: float) -> None:
-        """ADC read of every sensor (10 bit, integer Pa as the firmware computes it) and the
-        over-pressure rule."""
+    def _sample(self, now: float, truth: np.ndarray, phases: np.ndarray) -> None:
+        """ADC reads (10 bit, integer Pa as the firmware computes them) of the true chamber
+        pressures ``truth`` (n_samples, n_chambers) [Pa] taken at PWM ``phases``
+        (n_samples,): each feeds the period mean and the over-pressure rule, in order."""
         hw = self.hardware
         n = hw.sensors
-        if n == 0:
+        if n == 0 or len(truth) == 0:
             return
-        reading = self._sensor.measure(self.plant.pressure[:n])
+        reading = self._sensor.measure(truth[:, :n])
         counts = np.clip(np.round(reading / hw.pressure_full_scale * ADC_MAX), 0, ADC_MAX)
         full_scale = int(round(hw.pressure_full_scale))
-        self._pressures = np.array([int(c) * full_scale // ADC_MAX for c in counts], float)
+        samples = counts.astype(np.int64) * full_scale // ADC_MAX
+        limits = [int(limit) for limit in self._config.max_pressure]
         s = self._state
         changed = False
-        for i, (pa, limit) in enumerate(zip(self._pressures, self._config.max_pressure,
-                                                       strict=True)):
-            bit = 1 << i
-            if not s.overpressure & bit and pa > limit:
-                s.overpressure |= bit
-                changed = True
-                self._fault(p.FAULT_OVERPRESSURE, now, channel=i, value=int(pa))
-                self._event('vent', reason='overpressure', chamber=i)
-            elif s.overpressure & bit and pa < int(limit) * 9 // 10:  # firmware: integer 90 %
-                s.overpressure &= ~bit
-                changed = True
-                self._event('overpressure_cleared', chamber=i)
+        for row, phase in zip(samples, phases, strict=True):
+            self._average.add(phase, row)
+            for i, (pa, limit) in enumerate(zip(row.tolist(), limits, strict=True)):
+                bit = 1 << i
+                if not s.overpressure & bit and pa > limit:
+                    s.overpressure |= bit
+                    changed = True
+                    self._fault(p.FAULT_OVERPRESSURE, now, channel=i, value=int(pa))
+                    self._event('vent', reason='overpressure', chamber=i)
+                elif s.overpressure & bit and pa < limit * 9 // 10:  # firmware: integer 90 %
+                    s.overpressure &= ~bit
+                    changed = True
+                    self._event('overpressure_cleared', chamber=i)
+        self._pressures = samples[-1].astype(float)
         if changed:
             self._apply(now)
+
+    def _advance_and_sample(self, duration: float, now: float) -> None:
+        """Run the plant ``duration`` s and ADC-sample it every ``SAMPLE_STEPS`` plant steps.
+
+        Samples are evenly spaced in plant time, as the firmware's free-running conversions
+        are, however irregularly the host schedules this thread: the period mean weights
+        every part of the PWM period alike.
+        """
+        step = self.plant.params.step
+        first = int(round(self.plant.time / step)) + 1  # step index of the trace's first row
+        trace = self.plant.advance_trace(duration)
+        self._pressure_integral += trace.sum(axis=0) * step
+        index = np.arange(first, first + len(trace))
+        sampled = index % SAMPLE_STEPS == 0
+        phases = (index[sampled] * step / self.plant.params.pwm_period) % 1.0
+        self._sample(now, trace[sampled], phases)
 
     def _report(self, now: float) -> p.SensorReport:
         s = self._state
@@ -408,7 +450,7 @@ class SimArduino:
         return p.SensorReport(board_time_us=self._time_us(now), ack_seq=s.ack_seq, flags=flags,
                               overpressure_mask=s.overpressure,
                               rx_errors=self._decoder.errors & 0xFFFF, rx_gaps=s.rx_gaps,
-                              pressures=tuple(self._pressures), encoder_counts=counts)
+                              pressures=tuple(self._average.mean()), encoder_counts=counts)
 
     def _tick(self, now: float) -> None:
         s = self._state
@@ -423,8 +465,7 @@ class SimArduino:
             self._plant_t0 += lag - MAX_CATCH_UP
             lag = MAX_CATCH_UP
         if lag > 0:
-            self.plant.advance(lag)
-        self._sample(now)
+            self._advance_and_sample(lag, now)
         # host watchdog
         silent = now - s.last_valid
         if not s.watchdog_tripped and silent > self._config.watchdog_ms / 1000.0:

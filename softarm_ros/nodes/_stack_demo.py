@@ -1,10 +1,14 @@
 """The full-stack demo of the two-segment arm: bringup in simulation, tip goals, settle times.
 
-Used by ``softarm demo``. Brings the profile's nodes up in this process with the simulated
-bench in lockstep (deterministic in simulated time, as fast as the machine allows), adds an
-operator node that sends each tip goal on ``tip_goal`` and watches the simulated arm's true tip
-(``sim/tip_truth``), the predicted ``tip_pose`` and ``shape``, and reports per goal the
-reached tip, the error and the settle time in simulated seconds.
+Used by ``softarm demo``. Brings the profile's nodes up in this process, adds an operator node
+that sends each tip goal on ``tip_goal`` and watches the arm's true tip, the predicted
+``tip_pose`` and ``shape``, and reports per goal the reached tip, the error and the settle
+time. Two ways to run the hardware:
+
+* :func:`run_arm_stack_on_board` (the demo's default): ``serial_bridge_node`` and the simulated
+  Arduino on a real pseudo-terminal, in real time; settle times in wall seconds;
+* :func:`run_arm_stack`: ``sim_hardware_node`` in lockstep (deterministic in simulated time,
+  as fast as the machine allows); settle times in simulated seconds.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -44,6 +48,7 @@ class StackDemoResult:
     goals: list
     trace: np.ndarray
     tolerance: float
+    link: dict = field(default_factory=dict)  # board runs: link counters and applied commands
 
     @property
     def ok(self) -> bool:
@@ -122,23 +127,25 @@ def run_arm_stack(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
     return StackDemoResult(goals=results, trace=trace, tolerance=tolerance)
 
 
-TRUTH_PERIOD = 1.0 / 30.0  # s, how often the board demo samples the board's true pressures
-# The board reports at 100 Hz in the board demo: a 30 Hz report synchronous with the 30 Hz PWM
-# samples the pressure ripple at a nearly fixed phase, a biased reading the PI cannot see.
+TRUTH_PERIOD = 1.0 / 30.0  # s, how often the board demo updates the arm's true shape
+# The board reports at 100 Hz (one pressure-loop step per report); its reports are PWM-period
+# means (firmware 1.1), so the pressure loop takes the simulation's gains and no filter.
 BOARD_REPORT_PERIOD = 0.01  # s
-# Softer PI on the board: its readings carry the PWM ripple and 300 Pa noise unaveraged.
-BOARD_GAINS = (1.0e-5, 5.0e-5)  # kp [duty/Pa], ki [duty/(Pa s)]
-BOARD_FILTER = 0.05  # s, low-pass of the readings (30 Hz ripple attenuated ~10x)
 
 
 def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
-                           seed: int = 0, log=print) -> StackDemoResult:
+                           seed: int = 0, log=print, relay=None) -> StackDemoResult:
     """The same goals through the hardware link: ``serial_bridge_node`` talks to the simulated
     Arduino (issue 7) on a real pseudo-terminal, in real time.
 
     The board's plant gives the true chamber pressures; :class:`ArmMechanics` turns them into
-    the arm's true tip (what a motion-capture system would see), sampled every
+    the arm's true tip (what a motion-capture system would see), updated every
     ``TRUTH_PERIOD`` s. Times are wall seconds here (there is no simulated clock on the link).
+
+    ``relay``: optional object between bridge and board (e.g. a test's byte-corrupting pty
+    relay) with ``start(board_link) -> host_link`` and ``stop()``. The result's ``link`` holds
+    the bridge's :meth:`~SerialBridgeNode.link_stats`, the board's ``rx_errors`` and the
+    duties of every ValveCommand the board applied (``applied``).
     """
     import tempfile
 
@@ -162,13 +169,14 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
                                      'report_period': BOARD_REPORT_PERIOD}
         board = from_profile(board_profile, link=link, seed=seed).start()
         stack = None
+        link_stats: dict = {}
         try:
+            if relay is not None:
+                link = relay.start(link)
             # The bridge configures the board's report period from its parameter; the
             # pressure loop runs once per report; the EventsExecutor holds real-time rates.
             extra = {'serial_bridge_node': {'report_period': BOARD_REPORT_PERIOD},
-                     'pressure_controller_node': {'sensor_rate': 1.0 / BOARD_REPORT_PERIOD,
-                                                  'kp': BOARD_GAINS[0], 'ki': BOARD_GAINS[1],
-                                                  'filter_time_constant': BOARD_FILTER}}
+                     'pressure_controller_node': {'sensor_rate': 1.0 / BOARD_REPORT_PERIOD}}
             stack = Bringup(profile, mode='port', port=link, extra=extra, executor='events')
             watch = _Watch()
             operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)
@@ -176,12 +184,18 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
             operator.create_subscription(Path, 'shape', watch.on_shape, COMMAND_QOS)
             goal_pub = operator.create_publisher(PointStamped, 'tip_goal', COMMAND_QOS)
             start = time.monotonic()
-            clock = {'last': start}
+            last = {'integral': board.pressure_integral}
 
             def sample_truth() -> None:
+                # The chamber pressures' mean since the last update drives the arm's lag:
+                # sampling the instantaneous pressure every TRUTH_PERIOD (= the 30 Hz PWM
+                # period) would alias the valve ripple into a bias of several kPa.
                 now = time.monotonic()
-                shape = mechanics.update(board.plant.pressure, now - clock['last'])
-                clock['last'] = now
+                (t0, i0), (t1, i1) = last['integral'], board.pressure_integral
+                last['integral'] = (t1, i1)
+                if t1 <= t0:
+                    return
+                shape = mechanics.update((i1 - i0) / (t1 - t0), t1 - t0)
                 x, y, heading = (float(v) for v in shape.tip)
                 with watch.lock:
                     watch.truth.append((now - start, x, y, heading))
@@ -189,13 +203,18 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
             operator.create_timer(TRUTH_PERIOD, sample_truth)
             results = _drive_goals(stack, operator, goal_pub, watch, goals, tolerance, log,
                                    ready_after=0.5, what='the stack and the board to come up')
+            link_stats = dict(stack.nodes['serial_bridge_node'].link_stats())
         finally:
             if stack is not None:
                 stack.shutdown()
             board.stop()
+            if relay is not None:
+                relay.stop()
+    link_stats.update(board_rx_errors=board.rx_errors,
+                      applied=[tuple(duties) for _, duties in board.applied])
     with watch.lock:
         trace = np.array([t[:3] for t in watch.truth])
-    return StackDemoResult(goals=results, trace=trace, tolerance=tolerance)
+    return StackDemoResult(goals=results, trace=trace, tolerance=tolerance, link=link_stats)
 
 
 def _drive_goals(stack, operator, goal_pub, watch: _Watch, goals, tolerance: float, log,

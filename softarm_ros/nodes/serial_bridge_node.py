@@ -388,6 +388,23 @@ class SerialBridgeNode(LifecycleNode):
             return WARN, 'link errors since the last report'
         return OK, 'link up' if self._active else 'link up, inactive (valves vented)'
 
+    def link_stats(self) -> dict[str, int]:
+        """The link's counters (frames, dropped frames, gaps, reconnects); {} without a link.
+
+        ``decode_errors``: board frames the host dropped (bad COBS/CRC/length); ``seq_gaps``:
+        board frames missing by sequence number; ``board_rx_errors`` / ``board_rx_gaps``: the
+        same for host frames, as the board last reported them.
+        """
+        transport = self._transport
+        if transport is None:
+            return {}
+        stats = transport.stats
+        return {'frames_rx': stats.frames_rx, 'frames_tx': stats.frames_tx,
+                'crc_errors': stats.error_counts['crc'], 'decode_errors': stats.decode_errors,
+                'seq_gaps': stats.seq_gaps, 'board_rx_errors': stats.board_rx_errors,
+                'board_rx_gaps': stats.board_rx_gaps, 'reconnects': stats.reconnects,
+                'write_failures': stats.write_failures}
+
     def _publish_diagnostics(self, level: bytes, message: str, now: float) -> None:
         transport = self._transport
         status = DiagnosticStatus(level=level, message=message,
@@ -397,13 +414,10 @@ class SerialBridgeNode(LifecycleNode):
         if transport is not None:
             stats = transport.stats
             rtt = np.asarray(list(stats.rtt)[-RTT_WINDOW:])
+            values.update({'port': transport.port, 'device': transport.device or '',
+                           'state': transport.state})
+            values.update(self.link_stats())
             values.update({
-                'port': transport.port, 'device': transport.device or '',
-                'state': transport.state, 'frames_rx': stats.frames_rx,
-                'frames_tx': stats.frames_tx, 'crc_errors': stats.error_counts['crc'],
-                'decode_errors': stats.decode_errors, 'seq_gaps': stats.seq_gaps,
-                'board_rx_errors': stats.board_rx_errors, 'board_rx_gaps': stats.board_rx_gaps,
-                'reconnects': stats.reconnects, 'write_failures': stats.write_failures,
                 'rtt_median_ms': float(np.median(rtt) * 1e3) if rtt.size else float('nan'),
                 'rtt_p99_ms': float(np.percentile(rtt, 99) * 1e3) if rtt.size else float('nan'),
             })
