@@ -49,6 +49,7 @@ COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # best-effort (qos_profile_sensor_data) subscribers.
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 RTT_WINDOW = 200  # round trips in the diagnostics' median / p99
+PERIOD_MEAN_FIRMWARE = (1, 1, 0)  # first firmware whose reports are PWM-period means
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -211,6 +212,11 @@ class SerialBridgeNode(LifecycleNode):
                                f'{".".join(map(str, hello.firmware_version))} protocol '
                                f'{hello.protocol_version}: {hello.n_valves} valves, '
                                f'{hello.n_sensors} sensors, {hello.pwm_frequency:g} Hz PWM')
+        if tuple(hello.firmware_version) < PERIOD_MEAN_FIRMWARE:
+            self.get_logger().warning(
+                f'firmware {".".join(map(str, hello.firmware_version))} reports single ADC '
+                'samples that carry the PWM ripple (period means since 1.1): reflash the board '
+                'or give pressure_controller_node a filter_time_constant')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
