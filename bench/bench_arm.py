@@ -55,9 +55,10 @@ def bench_single_segment(quick):
         lay = one._layout
         m_p = one.pressure_moments(p[None, :])[:, lay['flex_index']]
         fc = np.array([[f[0] + 1j * f[1]]])
+        ctx = one._context(m_p, fc)  # per-solve constants, computed once as in ours
 
         def residual(theta):
-            return one._equilibrium(theta[None, :], m_p, fc)['rho'][0]
+            return one._equilibrium(theta[None, :], m_p, fc, ctx)['rho'][0]
 
         return root(residual, (m_p / lay['flex_stiffness'])[0], method='hybr', tol=1e-12)
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence, Union
 
 import numpy as np
+from scipy.linalg.blas import dtrsv as _dtrsv
 from scipy.linalg.lapack import dgesv as _dgesv
 
 PSI = 6894.757293168  # Pa per psi
@@ -48,6 +49,12 @@ PAPER_AREA_VALUES = (65e-6, 125e-6)  # m^2
 _SMALL_ANGLE = 1e-5
 # Batches at least this large use the O(n) structured linear solve instead of dense LAPACK.
 _STRUCTURED_MIN_BATCH = 8
+# Arrays at least this large take cos(a/4) from sin(a/4) (one sqrt) instead of np.cos.
+_SQRT_COS_MIN_SIZE = 4096
+# Per-row arrays of an equilibrium state of PlanarArm._equilibrium that depend on theta (the
+# state also refers to the solve's constant 'fabs' and 'u').
+_ROW_STATE_KEYS = ('rho', 'theta', 'abs_min', 'w2', 'turn', 'inv', 'second', 'chord', 'link',
+                   'ends', 'lever')
 
 
 # --------------------------------------------------------------------------- chamber area
@@ -375,6 +382,14 @@ class PlanarArm:
         layout['flex_length'] = layout['length'][layout['flex_index']]
         layout['arcs_per_segment'] = np.array([seg.subsegments for seg in segments])
         layout['flex_stiffness'] = layout['stiffness'][layout['flex_index']]
+        layout['inv_flex_stiffness'] = 1.0 / layout['flex_stiffness']  # [rad / (N m)]
+        layout['chord_scale'] = 2.0 * layout['flex_length']  # [m]
+        layout['half_length'] = 0.5 * layout['flex_length']  # [m]
+        # interface links: element index, length [m], and the arc each follows (flex index)
+        links = np.flatnonzero(~flex)
+        layout['link_elements'] = links
+        layout['link_lengths'] = layout['length'][links]
+        layout['link_arcs'] = links - np.arange(1, links.size + 1)
         object.__setattr__(self, '_layout', layout)
 
     # ------------------------------------------------------------------ construction
@@ -550,118 +565,166 @@ class PlanarArm:
         points[:, 1:, 1] = np.cumsum(cy, axis=1)
         return points
 
-    def _equilibrium(self, theta, m_p, f):
+    def _context(self, m_p, f):
+        """Constants of one exact solve, shared by all its equilibrium evaluations.
+
+        m_p (B, n) eq. 3 pressure moments of the flexible arcs [N m]; f (B, 1) complex tip
+        force Fx + i Fy [N]. Returns 'mpk' (B, n) = M_p / K, the eq. 4 angles of the unloaded
+        arcs [rad]; 'fabs' (B, 1) = |F| [N]; 'gain' (B, n) = |F| / K [rad/m]; 'u' (B, 1) =
+        conj(F) / |F| (1 without load). The solver works in this *load frame*: a planar vector
+        z [m] of the base frame is kept as u z, so that the products with the load become
+        (z x F)_z = -|F| Im(u z) and z . F = |F| Re(u z) and need no arithmetic with F.
+        """
+        inv_k = self._layout['inv_flex_stiffness']
+        fabs = np.abs(f)
+        loaded = fabs > 0.0
+        u = np.conj(f) / np.where(loaded, fabs, 1.0)
+        u[~loaded] = 1.0
+        return {'mpk': m_p * inv_k, 'fabs': fabs, 'gain': fabs * inv_k, 'u': u}
+
+    def _equilibrium(self, theta, m_p, f, ctx=None):
         """Residual of the exact equilibrium, with the geometry the Jacobian needs.
 
         theta (B, n) flexible-arc angles [rad]; m_p (B, n) pressure moments [N m]; f (B, 1)
-        complex tip force Fx + i Fy [N]. Planar vectors are complex numbers x + i y. Returns a
-        dict with 'rho' (B, n) = theta - M / K, the residual in angle units [rad], 'full' (B, E)
-        element angles, 'ends' (B, E) element end points, and intermediate geometry.
+        complex tip force Fx + i Fy [N]; ctx: :meth:`_context` of (m_p, f), made here if not
+        given (m_p and f are then not used). Planar vectors are complex numbers x + i y in
+        the load frame of :meth:`_context`. Returns a dict with 'rho' (B, n) = theta - M / K,
+        the residual in angle units [rad], M = M_p + ((r_tip - c_k) x F)_z; 'turn' (B, n)
+        the tangent at the end of each arc; 'second' and 'chord' (B, n) [m] the chords of
+        each arc's second half (midpoint c_k to end) and of the whole arc; 'link' (B, L) [m]
+        the interface link after each segment but the last; 'ends' (B, n) [m] the running
+        end points, past the link where one follows the arc; 'lever' (B, n) r_tip - c_k [m];
+        'inv' 1 / theta; 'abs_min' (B,) the smallest |theta| of each row [rad].
         """
+        if ctx is None:
+            ctx = self._context(m_p, f)
         lay = self._layout
-        length = lay['length']
-        # Straight elements (rigid links, unloaded unpressurised arcs, |a| < 1e-200) get the
-        # angle 1e-300: a turn of 1e-300 rad changes nothing, and sin(x)/x then needs no
-        # special case (sin(x) == x exactly for such x). 'full' below carries this shift.
-        tiny = np.abs(theta) < 1e-200
-        theta_s = np.where(tiny, 1e-300, theta) if tiny.any() else theta
-        shifted = theta_s if lay['all_flex'] else self._full_angles(theta_s, 1e-300)
-        quarter = 0.25 * shifted
-        sin_q = np.sin(quarter)
-        w4 = np.empty(shifted.shape, dtype=complex)  # e^{i a/4}; its powers give each rotation
-        if np.abs(quarter).max() < 1.5:  # |a/4| < pi/2: cos from sin (cheaper than np.cos)
-            w4.real, w4.imag = np.sqrt(1.0 - sin_q * sin_q), sin_q
+        # (ufunc methods rather than np.min / np.cumprod / ...: these arrays are small, and
+        # the wrappers' overhead would dominate a single solve)
+        abs_min = np.minimum.reduce(np.abs(theta), axis=1)
+        # Straight arcs (unloaded unpressurised, |a| < 1e-200) get the angle 1e-300: a turn
+        # of 1e-300 rad changes nothing, and sin(x)/x then needs no special case (sin(x) == x
+        # exactly for such x).
+        angle = theta
+        if _smallest(abs_min) < 1e-200:
+            angle = np.where(np.abs(theta) < 1e-200, 1e-300, theta)
+        quarter = 0.25 * angle
+        w4 = np.empty(angle.shape, dtype=complex)  # e^{i a/4}; its powers give each rotation
+        np.sin(quarter, out=w4.imag)
+        if angle.size >= _SQRT_COS_MIN_SIZE and np.abs(quarter).max() < 1.5:
+            # |a/4| < pi/2: cos from sin (cheaper than np.cos on large batches)
+            np.sqrt(1.0 - w4.imag * w4.imag, out=w4.real)
         else:
-            w4.real, w4.imag = np.cos(quarter), sin_q
+            np.cos(quarter, out=w4.real)
         w2 = w4 * w4
-        w1 = w2 * w2
-        base = np.empty_like(w1)  # e^{i phi}: tangent at each element's base
-        base[:, 0] = 1.0
-        np.cumprod(w1[:, :-1], axis=1, out=base[:, 1:])
-        inv = 1.0 / shifted
-        # First half of an arc of length l, angle a (an arc of l/2, a/2):
-        #   (l/2) e^{i(phi + a/4)} sin(a/4)/(a/4); the second half is the first turned by a/2,
-        #   so the chord is half (1 + e^{ia/2}) = l e^{i(phi + a/2)} sin(a/2)/(a/2).
-        coef = (2.0 * length) * sin_q * inv
-        half = coef * (base * w4)
-        second = half * w2
-        ends = np.cumsum(half + second, axis=1)
-        mid = ends - second  # arc midpoints c_k
-        lever = ends[:, -1:] - mid  # d_k = r_tip - c_k
-        fx, fy = f.real, f.imag
-        # moment of the dead load about c_k, (d_k x F)_z, added to the eq. 3 pressure moment
-        load_moment = lever.real * fy - lever.imag * fx
-        if not lay['all_flex']:
-            load_moment = load_moment[:, lay['flex_index']]
-        moment = m_p + load_moment
-        return {'rho': theta - moment / lay['flex_stiffness'], 'theta': theta, 'full': shifted,
-                'w1': w1, 'w2': w2, 'base': base, 'inv': inv, 'half': half, 'second': second,
-                'ends': ends, 'lever': lever}
+        # u e^{i(phi_k + a_k)}: tangent at the end of arc k (the base tangent +x is u)
+        turn = np.multiply.accumulate(w2 * w2, axis=1) * ctx['u']
+        inv = 1.0 / angle
+        # Second half of arc k (length l/2, angle a/2, from the midpoint c_k to the end):
+        #   (l/2) e^{i(phi + 3a/4)} sin(a/4)/(a/4) = e^{i(phi + a)} e^{-ia/4} (2 l sin(a/4) / a);
+        # the first half is the second turned back by a/2, the chord the sum of both.
+        coef = lay['chord_scale'] * w4.imag
+        coef *= inv
+        second = (turn * w4.conj()) * coef
+        chord = second * w2.conj()
+        chord += second
+        if lay['all_flex']:
+            link = turn[:, :0]
+            ends = np.add.accumulate(chord, axis=1)
+            lever = ends[:, -1:] - ends
+        else:  # a rigid link of length L_j leaves the end of arc k along its end tangent
+            arcs = lay['link_arcs']
+            link = turn[:, arcs] * lay['link_lengths']
+            ext = chord.copy()
+            ext[:, arcs] += link
+            ends = np.add.accumulate(ext, axis=1)
+            lever = ends[:, -1:] - ends
+            lever[:, arcs] += link
+        lever += second  # d_k = r_tip - c_k
+        # eq. 4 with the load: K theta = M_p + (d_k x F)_z, (d_k x F)_z = -|F| Im(d_k)
+        rho = lever.imag * ctx['gain']
+        rho += theta
+        rho -= ctx['mpk']
+        return {'rho': rho, 'theta': theta, 'abs_min': abs_min, 'w2': w2, 'turn': turn,
+                'inv': inv, 'second': second, 'chord': chord, 'link': link, 'ends': ends,
+                'lever': lever, 'fabs': ctx['fabs'], 'u': ctx['u']}
 
-    def _jacobian_parts(self, eq, f):
+    def _jacobian_parts(self, eq, f=None):
         """Semiseparable Jacobian dR/dtheta (R = K rho [N m]) at the state ``eq``.
 
         Adds 'lower' a_k (row k, columns j < k), 'upper' b_j (column j, rows k < j) and
         'diag' (B, n). With d_k = r_tip - c_k: for j < k the distal part turns rigidly,
         d(d_k)/d theta_j = i d_k, so dR_k/dtheta_j = d_k . F; for j > k only the tip moves,
         dR_k/dtheta_j = -(g_j x F) with g_j = d r_tip / d theta_j (:meth:`_tip_gradient`).
-        Everything is formed as real dot/cross products with F; (i z) x F = -(z . F).
+        In the load frame z . F = |F| Re z and z x F = -|F| Im z; (i z) x F = -(z . F).
+        ``f`` is not used (the load is in ``eq``); kept for callers.
         """
         lay = self._layout
-        length = lay['length']
-        fx, fy = f.real, f.imag
-
-        def cross(z):
-            return z.real * fy - z.imag * fx
-
-        def dot(z):
-            return z.real * fx + z.imag * fy
-
-        ends, second, inv = eq['ends'], eq['second'], eq['inv']
-        cross_turn = cross(eq['base'] * eq['w1'])  # e^{i(phi + a)} x F
-        cross_second = cross(second)
-        # d chord / d a = l e^{i phi} q'(a), q(a) = (e^{ia} - 1)/(ia), q'(a) = (e^{ia} - q)/a;
-        # own-shape part of d (second half) / d a = (l/4) e^{i(phi + a/2)} q'(a/2)
-        cross_dchord = (length * cross_turn - cross(eq['half']) - cross_second) * inv
-        cross_dhalf = (0.5 * length * cross_turn - cross_second) * inv
-        small = (np.abs(eq['full']) < _SMALL_ANGLE) & lay['flex']  # links are never needed
-        if small.any():
+        inv, turn_im, second = eq['inv'], eq['turn'].imag, eq['second']
+        # -(.. x F) / |F| of d chord / d a = (l e^{i(phi + a)} - chord) / a and of the
+        # own-shape part of d (second half) / d a = ((l/2) e^{i(phi + a)} - second) / a
+        x_dchord = eq['chord'].imag - lay['flex_length'] * turn_im
+        x_dchord *= inv
+        x_dhalf = second.imag - lay['half_length'] * turn_im
+        x_dhalf *= inv
+        if _smallest(eq['abs_min']) < _SMALL_ANGLE:
+            small = np.abs(eq['theta']) < _SMALL_ANGLE
             dchord, dhalf = self._small_angle_derivatives(eq, small)
-            rows = np.nonzero(small)[0]
-            cross_dchord[small] = (dchord.real * fy[rows, 0] - dchord.imag * fx[rows, 0])
-            cross_dhalf[small] = (dhalf.real * fy[rows, 0] - dhalf.imag * fx[rows, 0])
-        distal = dot(ends[:, -1:] - ends)  # (r_tip - r_end_j) . F
-        upper = distal - cross_dchord
-        diag = distal - cross_dhalf + 0.5 * dot(second)
-        lever = eq['lever']
+            x_dchord[small] = -dchord.imag
+            x_dhalf[small] = -dhalf.imag
+        ends = eq['ends']
+        distal = ends[:, -1:].real - ends.real  # (r_tip - r_end_j) . F / |F|
         if not lay['all_flex']:
-            idx = lay['flex_index']
-            upper, diag, lever = upper[:, idx], diag[:, idx], lever[:, idx]
-        eq['lower'] = dot(lever)
+            distal[:, lay['link_arcs']] += eq['link'].real
+        fabs = eq['fabs']
+        upper = distal - x_dchord
+        upper *= fabs
+        diag = distal - x_dhalf
+        diag += 0.5 * second.real
+        diag *= fabs
+        diag += lay['flex_stiffness']
+        eq['lower'] = eq['lever'].real * fabs
         eq['upper'] = upper
-        eq['diag'] = lay['flex_stiffness'] + diag
+        eq['diag'] = diag
         return eq
 
     def _small_angle_derivatives(self, eq, small):
         """Taylor series of d chord/da and d(second half)/da at the ``small`` entries."""
-        t = eq['full'][small]
-        lsm = np.broadcast_to(self._layout['length'], small.shape)[small]
-        base = eq['base'][small]
+        t = eq['theta'][small]
+        lsm = np.broadcast_to(self._layout['flex_length'], small.shape)[small]
+        w2 = eq['w2'][small]
+        base = eq['turn'][small] * (w2 * w2).conj()  # u e^{i phi}: tangent at the arc base
         dchord = lsm * base * (0.5j - t / 3 - 0.125j * t * t)
-        dhalf = 0.25 * lsm * base * eq['w2'][small] * (0.5j - t / 6 - 0.03125j * t * t)
+        dhalf = 0.25 * lsm * base * w2 * (0.5j - t / 6 - 0.03125j * t * t)
         return dchord, dhalf
 
     def _tip_gradient(self, eq):
-        """g_j = d r_tip / d theta_j (B, n) complex [m/rad]: own chord change + rigid turn."""
-        length = self._layout['length']
-        ends = eq['ends']
-        turn_end = eq['base'] * eq['w1']
-        dchord = (length * turn_end - eq['half'] - eq['second']) * eq['inv']
-        small = (np.abs(eq['full']) < _SMALL_ANGLE) & self._layout['flex']
+        """g_j = d r_tip / d theta_j (B, n) complex [m/rad], base frame: own chord change +
+        rigid turn of everything distal."""
+        lay = self._layout
+        dchord = (lay['flex_length'] * eq['turn'] - eq['chord']) * eq['inv']
+        small = np.abs(eq['theta']) < _SMALL_ANGLE
         if small.any():
             dchord[small] = self._small_angle_derivatives(eq, small)[0]
-        g = dchord + 1j * (ends[:, -1:] - ends)
-        return g if self._layout['all_flex'] else g[:, self._layout['flex_index']]
+        ends = eq['ends']
+        distal = ends[:, -1:] - ends  # r_tip - r_end_j
+        if not lay['all_flex']:
+            distal[:, lay['link_arcs']] += eq['link']
+        return (dchord + 1j * distal) * eq['u'].conj()
+
+    def _element_ends(self, ends, link, u):
+        """(B, E) complex end point of every element [m] in the base frame, from the running
+        ends and links of :meth:`_equilibrium` in the load frame ``u`` (B, 1)."""
+        lay = self._layout
+        if lay['all_flex']:
+            return ends * u.conj()
+        out = np.empty((ends.shape[0], lay['length'].size), dtype=complex)
+        arcs = lay['link_arcs']
+        out[:, lay['flex_index']] = ends
+        out[:, lay['flex_index'][arcs]] -= link  # the arc ends where its link starts
+        out[:, lay['link_elements']] = ends[:, arcs]
+        out *= u.conj()
+        return out
 
     @staticmethod
     def _dense_jacobian(eq):
@@ -677,34 +740,51 @@ class PlanarArm:
     def _newton_step(cls, eq, rhs):
         """Solve J delta = rhs for the semiseparable Jacobian of :meth:`_equilibrium`.
 
-        J[k, j] = lower[k] (j < k), upper[j] (j > k), diag[k] (j = k). Small batches use
-        dense LAPACK; large batches an O(n) sweep vectorised over the batch: with
-        P_k = sum_{j<k} delta_j and Q_k = sum_{j>k} upper_j delta_j, row k reads
-        (diag_k - upper_k) delta_k = rhs_k - lower_k P_k - Q_{k-1}, Q_k = Q_{k-1} - upper_k
-        delta_k, with the unknown Q_0 fixed by Q_n = 0 (everything is affine in Q_0).
+        J[k, j] = lower[k] (j < k), upper[j] (j > k), diag[k] (j = k), i.e. J = L + 1 b^T
+        with b = upper and L lower triangular, L[k, j] = lower_k - upper_j (j < k),
+        L[k, k] = diag_k - upper_k. Sherman-Morrison: delta = y - z (b . y) / (1 + b . z)
+        with L y = rhs and L z = 1. One row: two BLAS triangular solves; a batch: one O(n)
+        sweep vectorised over the rows, y and z together: with Y_k = sum_{j<k} y_j and
+        Z_k = sum_{j<k} b_j y_j, y_k = (rhs_k - lower_k Y_k + Z_k) / L[k, k], and
+        b . y = Z_n. The elimination does not pivot (L is dominated by its diagonal K);
+        rows where it breaks down fall back to LAPACK with partial pivoting.
         """
         batch, n = rhs.shape
+        lower, upper, diag = eq['lower'], eq['upper'], eq['diag']
+        if batch == 1:
+            b = upper[0]
+            tri = lower[0][None, :] - b[:, None]  # tri[j, k] = L[k, j] for j < k
+            tri.reshape(-1)[::n + 1] = diag[0] - b
+            y = _dtrsv(tri.T, rhs[0], lower=1)  # tri.T is L in Fortran order: no copy
+            z = _dtrsv(tri.T, np.ones(n), lower=1)
+            by, bz = float(b @ y), 1.0 + float(b @ z)
+            if bz != 0.0 and math.isfinite(by) and math.isfinite(bz):
+                return (y - z * (by / bz))[None, :]
+            return cls._dense_step(eq, rhs)
         if batch < _STRUCTURED_MIN_BATCH:
             return cls._dense_step(eq, rhs)
-        lower, upper, diag = eq['lower'], eq['upper'], eq['diag']
-        pivot = diag - upper
-        d0 = np.empty((batch, n))
-        d1 = np.empty((batch, n))
-        p0 = np.zeros(batch)
-        p1 = np.zeros(batch)
-        q0 = np.zeros(batch)
-        q1 = np.ones(batch)
-        for k in range(n):
-            a, b, c = lower[:, k], upper[:, k], pivot[:, k]
-            dk0 = (rhs[:, k] - a * p0 - q0) / c
-            dk1 = (-a * p1 - q1) / c
-            d0[:, k], d1[:, k] = dk0, dk1
-            q0, q1 = q0 - b * dk0, q1 - b * dk1
-            p0, p1 = p0 + dk0, p1 + dk1
-        q = -q0 / q1
-        delta = d0 + q[:, None] * d1
+        low = np.ascontiguousarray(lower.T)  # (n, B): one arc per row, rows contiguous
+        up = np.ascontiguousarray(upper.T)
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            inv_pivot = np.ascontiguousarray((1.0 / (diag - upper)).T)
+            yz = np.empty((n, 2, batch))
+            yz[:, 0] = rhs.T
+            yz[:, 1] = 1.0
+            total = np.zeros((2, batch))  # Y_k
+            weighted = np.zeros((2, batch))  # Z_k
+            tmp = np.empty((2, batch))
+            for k in range(n):
+                v = yz[k]
+                np.multiply(low[k], total, out=tmp)
+                v -= tmp
+                v += weighted
+                v *= inv_pivot[k]
+                total += v
+                np.multiply(up[k], v, out=tmp)
+                weighted += tmp
+            delta = yz[:, 0].T - yz[:, 1].T * (weighted[0] / (1.0 + weighted[1]))[:, None]
         bad = ~np.isfinite(delta).all(axis=1)
-        if bad.any():  # the sweep does not pivot: fall back to LAPACK for those rows
+        if bad.any():
             delta[bad] = cls._dense_step(_take(eq, np.flatnonzero(bad)), rhs[bad])
         return delta
 
@@ -712,9 +792,6 @@ class PlanarArm:
     def _dense_step(cls, eq, rhs):
         """Solve J delta = rhs row by row with LAPACK (partial pivoting); zero if singular."""
         jac = cls._dense_jacobian(eq)
-        if rhs.shape[0] == 1:
-            _, _, x, info = _dgesv(jac[0], rhs[0])
-            return x[None, :] if info == 0 else np.zeros_like(rhs)
         out = np.empty_like(rhs)
         for b in range(rhs.shape[0]):
             _, _, out[b], info = _dgesv(jac[b], rhs[b])
@@ -722,52 +799,54 @@ class PlanarArm:
                 out[b] = 0.0
         return out
 
-    def _newton_one(self, theta, m_p, fc, picard):
+    def _newton_one(self, theta, ctx, picard):
         """:meth:`_newton` for a single row, without the bookkeeping of active sets."""
         stiffness, tol = self._layout['flex_stiffness'], self.tolerance
-        eq = self._equilibrium(np.array(theta, dtype=float), m_p, fc)
+        evaluate = self._equilibrium
+        eq = evaluate(theta, None, None, ctx)
         norm = float(np.abs(eq['rho']).max())
         if picard and norm > tol:
-            trial = self._equilibrium(eq['theta'] - eq['rho'], m_p, fc)
+            trial = evaluate(theta - eq['rho'], None, None, ctx)
             trial_norm = float(np.abs(trial['rho']).max())
             if trial_norm < norm:
                 eq, norm = trial, trial_norm
         iterations = 0
         while norm > tol and iterations < self.max_iterations:
             iterations += 1
-            self._jacobian_parts(eq, fc)
+            self._jacobian_parts(eq)
             delta = self._newton_step(eq, eq['rho'] * stiffness)
             step = 1.0
-            trial = self._equilibrium(eq['theta'] - delta, m_p, fc)
+            trial = evaluate(eq['theta'] - delta, None, None, ctx)
             trial_norm = float(np.abs(trial['rho']).max())
             while not trial_norm < norm and step > 1e-6:  # backtracking
                 step *= 0.5
-                trial = self._equilibrium(eq['theta'] - step * delta, m_p, fc)
+                trial = evaluate(eq['theta'] - step * delta, None, None, ctx)
                 trial_norm = float(np.abs(trial['rho']).max())
             if not trial_norm < norm:
                 break  # stalled: left to the continuation
             eq, norm = trial, trial_norm
         return eq['theta'], eq, np.array([norm]), np.array([iterations])
 
-    def _newton(self, theta, m_p, fc, picard=False):
+    def _newton(self, theta, ctx, picard=False):
         """Damped Newton from ``theta`` (B, n); returns (theta, state, norm (B,), iterations).
 
-        Only rows still above the tolerance are iterated (the batch shrinks as rows
-        converge). ``picard``: first take one fixed-point step theta <- M(theta) / K (cheap,
-        no Jacobian) where it lowers the residual, which saves about one Newton iteration
-        from the pure-moment start under a moderate load.
+        ctx: :meth:`_context` of the rows. Only rows still above the tolerance are iterated
+        (the batch shrinks as rows converge). ``picard``: first take one fixed-point step
+        theta <- M(theta) / K (cheap, no Jacobian) where it lowers the residual, which saves
+        about one Newton iteration from the pure-moment start under a moderate load.
         """
         if theta.shape[0] == 1:
-            return self._newton_one(theta, m_p, fc, picard)
+            return self._newton_one(theta, ctx, picard)
         stiffness, tol = self._layout['flex_stiffness'], self.tolerance
+        evaluate = self._equilibrium
         batch = theta.shape[0]
         iterations = np.zeros(batch, dtype=int)
         # states own their arrays: the working theta below is updated in place
-        eq = self._equilibrium(np.array(theta, dtype=float), m_p, fc)
+        eq = evaluate(np.array(theta, dtype=float), None, None, ctx)
         theta = eq['theta']
         norm = np.abs(eq['rho']).max(axis=1)
         if picard and norm.max() > tol:
-            trial = self._equilibrium(theta - eq['rho'], m_p, fc)
+            trial = evaluate(theta - eq['rho'], None, None, ctx)
             trial_norm = np.abs(trial['rho']).max(axis=1)
             better = trial_norm < norm
             if better.all():
@@ -775,43 +854,45 @@ class PlanarArm:
             elif better.any():
                 theta[better] = trial['theta'][better]
                 norm[better] = trial_norm[better]
-                eq = self._equilibrium(theta.copy(), m_p, fc)
+                eq = evaluate(theta.copy(), None, None, ctx)
         act = np.flatnonzero(norm > tol)
         everyone = act.size == batch  # no fancy indexing while every row is active
         eq_act = eq if everyone else _take(eq, act)
+        ctx_act = ctx if everyone else _take(ctx, act)
         final = eq  # a state covering every row, valid while no row has moved since
-        ends = eq['ends']  # backbone of every row, updated as rows move
+        ends, link = eq['ends'], eq['link']  # geometry of every row, updated as rows move
         moving = np.ones(act.size, dtype=bool)  # rows of the active set still iterated
         for _ in range(self.max_iterations):
             if act.size == 0:
                 break
-            if everyone:
-                f_act, m_act, base_norm = fc, m_p, norm
-            else:
-                f_act, m_act, base_norm = fc[act], m_p[act], norm[act]
+            base_norm = norm if everyone else norm[act]
             iterations[act[moving]] += 1
-            self._jacobian_parts(eq_act, f_act)
+            self._jacobian_parts(eq_act)
             delta = self._newton_step(eq_act, eq_act['rho'] * stiffness)
             delta[~moving] = 0.0
             start = eq_act['theta']
-            trial = self._equilibrium(start - delta, m_act, f_act)
+            trial = evaluate(start - delta, None, None, ctx_act)
             trial_norm = np.abs(trial['rho']).max(axis=1)
             improved = trial_norm < base_norm
             if not improved[moving].all():  # backtracking where the residual did not decrease
                 step = np.ones(act.size)
-                for _ in range(30):
-                    worse = moving & ~(trial_norm < base_norm) & (step > 1e-6)
-                    if not worse.any():
+                for _ in range(30):  # only those rows are evaluated again
+                    worse = np.flatnonzero(moving & ~(trial_norm < base_norm) & (step > 1e-6))
+                    if worse.size == 0:
                         break
-                    step = np.where(worse, 0.5 * step, step)
-                    trial = self._equilibrium(start - step[:, None] * delta, m_act, f_act)
-                    trial_norm = np.abs(trial['rho']).max(axis=1)
+                    step[worse] *= 0.5
+                    retry = evaluate(start[worse] - step[worse, None] * delta[worse], None, None,
+                                     _take(ctx_act, worse))
+                    for key in _ROW_STATE_KEYS:
+                        trial[key][worse] = retry[key]
+                    trial_norm[worse] = np.abs(retry['rho']).max(axis=1)
                 improved = trial_norm < base_norm
             if everyone:  # rebind (the trial's arrays are not used elsewhere)
-                theta, norm, ends = trial['theta'], trial_norm, trial['ends']
+                theta, norm, ends, link = trial['theta'], trial_norm, trial['ends'], trial['link']
                 final = trial
             else:
-                theta[act], norm[act], ends[act] = trial['theta'], trial_norm, trial['ends']
+                theta[act], norm[act] = trial['theta'], trial_norm
+                ends[act], link[act] = trial['ends'], trial['link']
                 final = None
             # rows that converged stop; rows that cannot improve are left to continuation.
             # The active set is compacted (a copy of the state) only once it has shrunk enough
@@ -821,13 +902,13 @@ class PlanarArm:
                 break
             eq_act = trial
             if moving.sum() < 0.6 * moving.size:
-                eq_act = _take(trial, np.flatnonzero(moving))
+                keep = np.flatnonzero(moving)
+                eq_act, ctx_act = _take(trial, keep), _take(ctx_act, keep)
                 act = act[moving]
                 moving = np.ones(act.size, dtype=bool)
                 everyone = False
         if final is None:  # only what the shapes need; _solve_exact completes it if asked
-            full = theta if self._layout['all_flex'] else self._full_angles(theta)
-            final = {'theta': theta, 'full': full, 'ends': ends}
+            final = {'theta': theta, 'ends': ends, 'link': link}
         return theta, final, norm, iterations
 
     def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
@@ -842,47 +923,46 @@ class PlanarArm:
         started from the previous equilibrium - the load applied slowly.
         """
         lay = self._layout
-        idx = lay['flex_index']
         batch = p.shape[0]
         fc = f[:, :1] + 1j * f[:, 1:]  # (B, 1) complex force
         if fc.shape[0] != batch:
             fc = np.repeat(fc, batch, axis=0)
-        stiffness = lay['flex_stiffness']
         m_p = self._flex_moments(p)
-        theta = m_p / stiffness if theta0 is None else theta0
-        theta, eq, norm, iterations = self._newton(theta, m_p, fc, picard=theta0 is None)
+        ctx = self._context(m_p, fc)
+        theta = ctx['mpk'].copy() if theta0 is None else theta0
+        theta, eq, norm, iterations = self._newton(theta, ctx, picard=theta0 is None)
         for steps in (8, 32):
             if (norm <= self.tolerance).all():
                 break
             failed = np.flatnonzero(~(norm <= self.tolerance))
-            sub_theta = m_p[failed] / stiffness
+            sub_theta = ctx['mpk'][failed]
             for fraction in np.arange(1, steps + 1) / steps:
                 sub_theta, sub_eq, sub_norm, sub_it = self._newton(
-                    sub_theta, m_p[failed], fraction * fc[failed])
+                    sub_theta, self._context(m_p[failed], fraction * fc[failed]))
                 iterations[failed] += sub_it
-            ends = eq['ends'].copy()
-            ends[failed] = sub_eq['ends']
+            ends, link = eq['ends'].copy(), eq['link'].copy()
+            ends[failed], link[failed] = sub_eq['ends'], sub_eq['link']
             theta[failed], norm[failed] = sub_theta, sub_norm
-            full = theta if lay['all_flex'] else self._full_angles(theta)
-            eq = {'theta': theta, 'full': full, 'ends': ends}
+            eq = {'theta': theta, 'ends': ends, 'link': link}
         success = np.isfinite(norm) & (norm <= self.tolerance)
-        ends = eq['ends']
         full = theta.copy() if lay['all_flex'] else self._full_angles(theta)
-        points = np.zeros((batch, full.shape[1] + 1, 2))
-        points[:, 1:, 0], points[:, 1:, 1] = ends.real, ends.imag
+        corners = np.zeros((batch, full.shape[1] + 1), dtype=complex)
+        corners[:, 1:] = self._element_ends(eq['ends'], eq['link'], ctx['u'])
+        points = corners.view(float).reshape(batch, full.shape[1] + 1, 2)  # (x, y) pairs
         tip = np.empty((batch, 3))
-        tip[:, 0], tip[:, 1], tip[:, 2] = ends[:, -1].real, ends[:, -1].imag, full.sum(axis=1)
+        tip[:, :2] = points[:, -1]
+        tip[:, 2] = full.sum(axis=1)
         shapes = ArmShapes(points=points, tip=tip, angles=full, success=success,
                            iterations=iterations, residual=norm, method='exact')
         if not with_jacobian:
             return shapes, None
         # implicit function theorem: dR/dp_s = -dM_p/dp_s on the arcs of segment s
         if 'lever' not in eq:
-            eq = self._equilibrium(theta.copy(), m_p, fc)
-        self._jacobian_parts(eq, fc)
+            eq = self._equilibrium(theta.copy(), m_p, fc, ctx)
+        self._jacobian_parts(eq)
         dmdp = self._pressure_moment_derivatives(p)  # (B, S)
-        seg = lay['segment'][idx]
-        rhs = np.zeros((batch, idx.size, self.n_segments))
+        seg = lay['segment'][lay['flex_index']]
+        rhs = np.zeros((batch, seg.size, self.n_segments))
         for s in range(self.n_segments):
             rhs[:, seg == s, s] = dmdp[:, s:s + 1]
         jac_theta = self._dense_jacobian(eq)
@@ -984,6 +1064,11 @@ class PlanarArm:
 def _strictly_lower(n: int) -> np.ndarray:
     """(n, n) mask of the entries below the diagonal."""
     return np.tri(n, n, -1, dtype=bool)
+
+
+def _smallest(values: np.ndarray) -> float:
+    """The smallest entry of a 1-D array (no reduction call for one entry)."""
+    return values[0] if values.size == 1 else values.min()
 
 
 def _take(state: dict, rows: np.ndarray) -> dict:
