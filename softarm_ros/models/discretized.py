@@ -53,8 +53,9 @@ _STRUCTURED_MIN_BATCH = 8
 _SQRT_COS_MIN_SIZE = 4096
 # Per-row arrays of an equilibrium state of PlanarArm._equilibrium that depend on theta (the
 # state also refers to the solve's constant 'fabs' and 'u').
-_ROW_STATE_KEYS = ('rho', 'theta', 'abs_min', 'w2', 'turn', 'inv', 'second', 'chord', 'link',
+_ROW_STATE_KEYS = ('rho', 'theta', 'abs_min', 'w2c', 'turn', 'inv', 'second', 'chord', 'link',
                    'ends', 'lever')
+_FRESH: dict = {}  # "no arrays to overwrite" for PlanarArm._equilibrium (never filled)
 
 
 # --------------------------------------------------------------------------- chamber area
@@ -582,72 +583,95 @@ class PlanarArm:
         u[~loaded] = 1.0
         return {'mpk': m_p * inv_k, 'fabs': fabs, 'gain': fabs * inv_k, 'u': u}
 
-    def _equilibrium(self, theta, m_p, f, ctx=None):
+    def _equilibrium(self, theta, m_p, f, ctx=None, out=None):
         """Residual of the exact equilibrium, with the geometry the Jacobian needs.
 
         theta (B, n) flexible-arc angles [rad]; m_p (B, n) pressure moments [N m]; f (B, 1)
         complex tip force Fx + i Fy [N]; ctx: :meth:`_context` of (m_p, f), made here if not
-        given (m_p and f are then not used). Planar vectors are complex numbers x + i y in
-        the load frame of :meth:`_context`. Returns a dict with 'rho' (B, n) = theta - M / K,
-        the residual in angle units [rad], M = M_p + ((r_tip - c_k) x F)_z; 'turn' (B, n)
-        the tangent at the end of each arc; 'second' and 'chord' (B, n) [m] the chords of
-        each arc's second half (midpoint c_k to end) and of the whole arc; 'link' (B, L) [m]
-        the interface link after each segment but the last; 'ends' (B, n) [m] the running
-        end points, past the link where one follows the arc; 'lever' (B, n) r_tip - c_k [m];
-        'inv' 1 / theta; 'abs_min' (B,) the smallest |theta| of each row [rad].
+        given (m_p and f are then not used); out: a state of the same shape that is no
+        longer needed, whose arrays are overwritten instead of allocating new ones (batches).
+        Planar vectors are complex numbers x + i y in the load frame of :meth:`_context`.
+
+        Returns a dict with 'rho' (B, n) = theta - M / K, the residual in angle units [rad],
+        M = M_p + ((r_tip - c_k) x F)_z; 'turn' (B, n) the tangent at the end of each arc;
+        'second' (B, n) [m] the chord of each arc's second half (midpoint c_k to end);
+        'chord' (B, n) [m] the chord of each arc plus, for the last arc of a segment
+        followed by an interface, that link; 'link' (B, L) [m] the links; 'ends' (B, n) [m]
+        the running end points (past the link where one follows the arc); 'lever' (B, n)
+        r_tip - c_k [m]; 'inv' 1 / theta; 'w2c' e^{-i theta / 2}; 'abs_min' (B,) the smallest
+        |theta| of each row [rad]. Keys starting with '_' are work arrays.
         """
         if ctx is None:
             ctx = self._context(m_p, f)
         lay = self._layout
-        # (ufunc methods rather than np.min / np.cumprod / ...: these arrays are small, and
-        # the wrappers' overhead would dominate a single solve)
-        abs_min = np.minimum.reduce(np.abs(theta), axis=1)
+        if out is None or out['rho'].shape != theta.shape:
+            out = _FRESH
+        get = out.get  # an array to overwrite, or None: allocate (np ufuncs' out=None)
+        # (ufunc methods rather than np.min / np.cumprod / ...: for one row the wrappers'
+        # overhead would cost more than the arithmetic)
+        work = np.abs(theta, out=get('_work'))
+        abs_min = np.minimum.reduce(work, axis=1, out=get('abs_min'))
         # Straight arcs (unloaded unpressurised, |a| < 1e-200) get the angle 1e-300: a turn
         # of 1e-300 rad changes nothing, and sin(x)/x then needs no special case (sin(x) == x
         # exactly for such x).
         angle = theta
         if _smallest(abs_min) < 1e-200:
-            angle = np.where(np.abs(theta) < 1e-200, 1e-300, theta)
-        quarter = 0.25 * angle
-        w4 = np.empty(angle.shape, dtype=complex)  # e^{i a/4}; its powers give each rotation
-        np.sin(quarter, out=w4.imag)
-        if angle.size >= _SQRT_COS_MIN_SIZE and np.abs(quarter).max() < 1.5:
+            angle = np.where(work < 1e-200, 1e-300, theta)
+        quarter = np.multiply(angle, 0.25, out=get('_quarter'))
+        w4 = get('_w4')  # e^{i a/4}; its powers give each rotation
+        if w4 is None:
+            w4 = np.empty(angle.shape, dtype=complex)
+        sin4, cos4 = w4.imag, w4.real
+        np.sin(quarter, out=sin4)
+        if angle.size >= _SQRT_COS_MIN_SIZE and \
+                np.maximum.reduce(np.abs(quarter, out=work), axis=None) < 1.5:
             # |a/4| < pi/2: cos from sin (cheaper than np.cos on large batches)
-            np.sqrt(1.0 - w4.imag * w4.imag, out=w4.real)
+            np.multiply(sin4, sin4, out=cos4)
+            np.subtract(1.0, cos4, out=cos4)
+            np.sqrt(cos4, out=cos4)
         else:
-            np.cos(quarter, out=w4.real)
-        w2 = w4 * w4
+            np.cos(quarter, out=cos4)
+        w2c = np.multiply(w4, w4, out=get('w2c'))  # e^{i a/2} for now
         # u e^{i(phi_k + a_k)}: tangent at the end of arc k (the base tangent +x is u)
-        turn = np.multiply.accumulate(w2 * w2, axis=1) * ctx['u']
-        inv = 1.0 / angle
+        turn = np.multiply(w2c, w2c, out=get('turn'))
+        np.multiply.accumulate(turn, axis=1, out=turn)
+        turn *= ctx['u']
+        np.conjugate(w2c, out=w2c)
+        inv = np.divide(1.0, angle, out=get('inv'))
         # Second half of arc k (length l/2, angle a/2, from the midpoint c_k to the end):
         #   (l/2) e^{i(phi + 3a/4)} sin(a/4)/(a/4) = e^{i(phi + a)} e^{-ia/4} (2 l sin(a/4) / a);
         # the first half is the second turned back by a/2, the chord the sum of both.
-        coef = lay['chord_scale'] * w4.imag
+        coef = np.multiply(lay['chord_scale'], sin4, out=get('_coef'))
         coef *= inv
-        second = (turn * w4.conj()) * coef
-        chord = second * w2.conj()
+        np.conjugate(w4, out=w4)
+        second = np.multiply(turn, w4, out=get('second'))
+        second *= coef
+        chord = np.multiply(second, w2c, out=get('chord'))
         chord += second
-        if lay['all_flex']:
+        arcs = lay['link_arcs']
+        if arcs.size:  # a rigid link of length L_j leaves the end of arc k along its tangent
+            link = np.multiply(turn[:, arcs], lay['link_lengths'], out=get('link'))
+            chord[:, arcs] += link
+        else:
             link = turn[:, :0]
-            ends = np.add.accumulate(chord, axis=1)
-            lever = ends[:, -1:] - ends
-        else:  # a rigid link of length L_j leaves the end of arc k along its end tangent
-            arcs = lay['link_arcs']
-            link = turn[:, arcs] * lay['link_lengths']
-            ext = chord.copy()
-            ext[:, arcs] += link
-            ends = np.add.accumulate(ext, axis=1)
-            lever = ends[:, -1:] - ends
+        ends = np.add.accumulate(chord, axis=1, out=get('ends'))
+        lever = np.subtract(ends[:, -1:], ends, out=get('lever'))
+        if arcs.size:
             lever[:, arcs] += link
         lever += second  # d_k = r_tip - c_k
         # eq. 4 with the load: K theta = M_p + (d_k x F)_z, (d_k x F)_z = -|F| Im(d_k)
-        rho = lever.imag * ctx['gain']
+        rho = np.multiply(lever.imag, ctx['gain'], out=get('rho'))
         rho += theta
         rho -= ctx['mpk']
-        return {'rho': rho, 'theta': theta, 'abs_min': abs_min, 'w2': w2, 'turn': turn,
-                'inv': inv, 'second': second, 'chord': chord, 'link': link, 'ends': ends,
-                'lever': lever, 'fabs': ctx['fabs'], 'u': ctx['u']}
+        state = {'rho': rho, 'theta': theta, 'abs_min': abs_min, 'w2c': w2c, 'turn': turn,
+                 'inv': inv, 'second': second, 'chord': chord, 'link': link, 'ends': ends,
+                 'lever': lever, 'fabs': ctx['fabs'], 'u': ctx['u'], '_work': work,
+                 '_quarter': quarter, '_w4': w4, '_coef': coef}
+        if out is not _FRESH:  # hand the remaining work arrays (Jacobian, step) on
+            for key, value in out.items():
+                if key not in state and key[0] == '_':
+                    state[key] = value
+        return state
 
     def _jacobian_parts(self, eq, f=None):
         """Semiseparable Jacobian dR/dtheta (R = K rho [N m]) at the state ``eq``.
@@ -660,56 +684,65 @@ class PlanarArm:
         ``f`` is not used (the load is in ``eq``); kept for callers.
         """
         lay = self._layout
+        get = eq.get
         inv, turn_im, second = eq['inv'], eq['turn'].imag, eq['second']
         # -(.. x F) / |F| of d chord / d a = (l e^{i(phi + a)} - chord) / a and of the
         # own-shape part of d (second half) / d a = ((l/2) e^{i(phi + a)} - second) / a
-        x_dchord = eq['chord'].imag - lay['flex_length'] * turn_im
+        x_dchord = np.multiply(lay['flex_length'], turn_im, out=get('_upper'))
+        np.subtract(eq['chord'].imag, x_dchord, out=x_dchord)
+        x_dhalf = np.multiply(lay['half_length'], turn_im, out=get('_diag'))
+        np.subtract(second.imag, x_dhalf, out=x_dhalf)
+        ends = eq['ends']
+        distal = np.subtract(ends[:, -1:].real, ends.real, out=get('_lower'))
+        arcs = lay['link_arcs']
+        if arcs.size:  # 'chord' and 'ends' include the link that follows these arcs
+            x_dchord[:, arcs] -= eq['link'].imag
+            distal[:, arcs] += eq['link'].real
         x_dchord *= inv
-        x_dhalf = second.imag - lay['half_length'] * turn_im
         x_dhalf *= inv
         if _smallest(eq['abs_min']) < _SMALL_ANGLE:
             small = np.abs(eq['theta']) < _SMALL_ANGLE
             dchord, dhalf = self._small_angle_derivatives(eq, small)
             x_dchord[small] = -dchord.imag
             x_dhalf[small] = -dhalf.imag
-        ends = eq['ends']
-        distal = ends[:, -1:].real - ends.real  # (r_tip - r_end_j) . F / |F|
-        if not lay['all_flex']:
-            distal[:, lay['link_arcs']] += eq['link'].real
         fabs = eq['fabs']
-        upper = distal - x_dchord
+        upper = np.subtract(distal, x_dchord, out=x_dchord)  # (r_tip - r_end_j) . F / |F| ...
         upper *= fabs
-        diag = distal - x_dhalf
+        diag = np.subtract(distal, x_dhalf, out=x_dhalf)
         diag += 0.5 * second.real
         diag *= fabs
         diag += lay['flex_stiffness']
-        eq['lower'] = eq['lever'].real * fabs
-        eq['upper'] = upper
-        eq['diag'] = diag
+        lower = np.multiply(eq['lever'].real, fabs, out=distal)
+        eq['lower'] = eq['_lower'] = lower
+        eq['upper'] = eq['_upper'] = upper
+        eq['diag'] = eq['_diag'] = diag
         return eq
 
     def _small_angle_derivatives(self, eq, small):
         """Taylor series of d chord/da and d(second half)/da at the ``small`` entries."""
         t = eq['theta'][small]
         lsm = np.broadcast_to(self._layout['flex_length'], small.shape)[small]
-        w2 = eq['w2'][small]
-        base = eq['turn'][small] * (w2 * w2).conj()  # u e^{i phi}: tangent at the arc base
+        w2c = eq['w2c'][small]
+        base = eq['turn'][small] * w2c * w2c  # u e^{i phi}: tangent at the arc base
         dchord = lsm * base * (0.5j - t / 3 - 0.125j * t * t)
-        dhalf = 0.25 * lsm * base * w2 * (0.5j - t / 6 - 0.03125j * t * t)
+        dhalf = 0.25 * lsm * base * w2c.conj() * (0.5j - t / 6 - 0.03125j * t * t)
         return dchord, dhalf
 
     def _tip_gradient(self, eq):
         """g_j = d r_tip / d theta_j (B, n) complex [m/rad], base frame: own chord change +
         rigid turn of everything distal."""
         lay = self._layout
-        dchord = (lay['flex_length'] * eq['turn'] - eq['chord']) * eq['inv']
+        dchord = lay['flex_length'] * eq['turn'] - eq['chord']
+        ends = eq['ends']
+        distal = ends[:, -1:] - ends  # r_tip - r_end_j
+        arcs = lay['link_arcs']
+        if arcs.size:  # 'chord' and 'ends' include the link that follows these arcs
+            dchord[:, arcs] += eq['link']
+            distal[:, arcs] += eq['link']
+        dchord *= eq['inv']
         small = np.abs(eq['theta']) < _SMALL_ANGLE
         if small.any():
             dchord[small] = self._small_angle_derivatives(eq, small)[0]
-        ends = eq['ends']
-        distal = ends[:, -1:] - ends  # r_tip - r_end_j
-        if not lay['all_flex']:
-            distal[:, lay['link_arcs']] += eq['link']
         return (dchord + 1j * distal) * eq['u'].conj()
 
     def _element_ends(self, ends, link, u):
@@ -763,16 +796,21 @@ class PlanarArm:
             return cls._dense_step(eq, rhs)
         if batch < _STRUCTURED_MIN_BATCH:
             return cls._dense_step(eq, rhs)
-        low = np.ascontiguousarray(lower.T)  # (n, B): one arc per row, rows contiguous
-        up = np.ascontiguousarray(upper.T)
+        # arcs along rows (contiguous for the sweep), in work arrays of the state
+        low = _scratch(eq, '_step_lower', (n, batch))
+        low[...] = lower.T
+        up = _scratch(eq, '_step_upper', (n, batch))
+        up[...] = upper.T
+        inv_pivot = _scratch(eq, '_step_pivot', (n, batch))
+        np.subtract(diag.T, upper.T, out=inv_pivot)
+        yz = _scratch(eq, '_step_yz', (n, 2, batch))
+        yz[:, 0] = rhs.T
+        yz[:, 1] = 1.0
+        total = np.zeros((2, batch))  # Y_k
+        weighted = np.zeros((2, batch))  # Z_k
+        tmp = np.empty((2, batch))
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-            inv_pivot = np.ascontiguousarray((1.0 / (diag - upper)).T)
-            yz = np.empty((n, 2, batch))
-            yz[:, 0] = rhs.T
-            yz[:, 1] = 1.0
-            total = np.zeros((2, batch))  # Y_k
-            weighted = np.zeros((2, batch))  # Z_k
-            tmp = np.empty((2, batch))
+            np.divide(1.0, inv_pivot, out=inv_pivot)
             for k in range(n):
                 v = yz[k]
                 np.multiply(low[k], total, out=tmp)
@@ -782,8 +820,10 @@ class PlanarArm:
                 total += v
                 np.multiply(up[k], v, out=tmp)
                 weighted += tmp
-            delta = yz[:, 0].T - yz[:, 1].T * (weighted[0] / (1.0 + weighted[1]))[:, None]
-        bad = ~np.isfinite(delta).all(axis=1)
+            gain = weighted[0] / (1.0 + weighted[1])
+            delta = yz[:, 1].T * gain[:, None]
+            np.subtract(yz[:, 0].T, delta, out=delta)
+        bad = ~np.isfinite(gain) | ~np.isfinite(delta).all(axis=1)
         if bad.any():
             delta[bad] = cls._dense_step(_take(eq, np.flatnonzero(bad)), rhs[bad])
         return delta
@@ -833,7 +873,10 @@ class PlanarArm:
         ctx: :meth:`_context` of the rows. Only rows still above the tolerance are iterated
         (the batch shrinks as rows converge). ``picard``: first take one fixed-point step
         theta <- M(theta) / K (cheap, no Jacobian) where it lowers the residual, which saves
-        about one Newton iteration from the pure-moment start under a moderate load.
+        about one Newton iteration from the pure-moment start under a moderate load. Once
+        the step is known only theta of the current state is needed, so each trial
+        overwrites the arrays of the state it replaces: a large batch allocates (and
+        page-faults) its state once, not at every evaluation.
         """
         if theta.shape[0] == 1:
             return self._newton_one(theta, ctx, picard)
@@ -841,37 +884,36 @@ class PlanarArm:
         evaluate = self._equilibrium
         batch = theta.shape[0]
         iterations = np.zeros(batch, dtype=int)
-        # states own their arrays: the working theta below is updated in place
         eq = evaluate(np.array(theta, dtype=float), None, None, ctx)
-        theta = eq['theta']
         norm = np.abs(eq['rho']).max(axis=1)
         if picard and norm.max() > tol:
-            trial = evaluate(theta - eq['rho'], None, None, ctx)
+            start = eq['theta']
+            trial = evaluate(start - eq['rho'], None, None, ctx, out=eq)
             trial_norm = np.abs(trial['rho']).max(axis=1)
-            better = trial_norm < norm
-            if better.all():
-                eq, norm, theta = trial, trial_norm, trial['theta']
-            elif better.any():
-                theta[better] = trial['theta'][better]
-                norm[better] = trial_norm[better]
-                eq = evaluate(theta.copy(), None, None, ctx)
-        act = np.flatnonzero(norm > tol)
-        everyone = act.size == batch  # no fancy indexing while every row is active
-        eq_act = eq if everyone else _take(eq, act)
-        ctx_act = ctx if everyone else _take(ctx, act)
-        final = eq  # a state covering every row, valid while no row has moved since
-        ends, link = eq['ends'], eq['link']  # geometry of every row, updated as rows move
+            worse = np.flatnonzero(~(trial_norm < norm))
+            if worse.size:  # those rows start from the pure-moment arcs after all
+                _put(trial, worse, evaluate(start[worse], None, None, _take(ctx, worse)))
+                trial_norm[worse] = norm[worse]
+            eq, norm = trial, trial_norm
+        act = np.arange(batch)[norm > tol]
+        if act.size == 0:
+            return eq['theta'], eq, norm, iterations
+        rows = None  # (theta, ends, link) of every row, once the active set is a subset
+        if act.size < batch:
+            rows = (eq['theta'].copy(), eq['ends'].copy(), eq['link'].copy())
+            eq, ctx = _take(eq, act), _take(ctx, act)
+        spare_theta = None  # the theta array of two iterations ago, overwritten next
         moving = np.ones(act.size, dtype=bool)  # rows of the active set still iterated
         for _ in range(self.max_iterations):
-            if act.size == 0:
-                break
-            base_norm = norm if everyone else norm[act]
+            base_norm = norm[act]
             iterations[act[moving]] += 1
-            self._jacobian_parts(eq_act)
-            delta = self._newton_step(eq_act, eq_act['rho'] * stiffness)
+            self._jacobian_parts(eq)
+            delta = self._newton_step(eq, eq['rho'] * stiffness)
             delta[~moving] = 0.0
-            start = eq_act['theta']
-            trial = evaluate(start - delta, None, None, ctx_act)
+            start = eq['theta']
+            trial = evaluate(np.subtract(start, delta, out=spare_theta), None, None, ctx,
+                             out=eq)
+            spare_theta = start
             trial_norm = np.abs(trial['rho']).max(axis=1)
             improved = trial_norm < base_norm
             if not improved[moving].all():  # backtracking where the residual did not decrease
@@ -882,34 +924,32 @@ class PlanarArm:
                         break
                     step[worse] *= 0.5
                     retry = evaluate(start[worse] - step[worse, None] * delta[worse], None, None,
-                                     _take(ctx_act, worse))
-                    for key in _ROW_STATE_KEYS:
-                        trial[key][worse] = retry[key]
+                                     _take(ctx, worse))
+                    _put(trial, worse, retry)
                     trial_norm[worse] = np.abs(retry['rho']).max(axis=1)
                 improved = trial_norm < base_norm
-            if everyone:  # rebind (the trial's arrays are not used elsewhere)
-                theta, norm, ends, link = trial['theta'], trial_norm, trial['ends'], trial['link']
-                final = trial
-            else:
-                theta[act], norm[act] = trial['theta'], trial_norm
-                ends[act], link[act] = trial['ends'], trial['link']
-                final = None
+            norm[act] = trial_norm
+            eq = trial
             # rows that converged stop; rows that cannot improve are left to continuation.
             # The active set is compacted (a copy of the state) only once it has shrunk enough
             # to pay for the copy; until then finished rows just take zero steps.
             moving = moving & improved & (trial_norm > tol)
             if not moving.any():
                 break
-            eq_act = trial
             if moving.sum() < 0.6 * moving.size:
+                if rows is None:
+                    rows = (eq['theta'].copy(), eq['ends'].copy(), eq['link'].copy())
+                else:
+                    rows[0][act], rows[1][act], rows[2][act] = eq['theta'], eq['ends'], eq['link']
                 keep = np.flatnonzero(moving)
-                eq_act, ctx_act = _take(trial, keep), _take(ctx_act, keep)
-                act = act[moving]
+                eq, ctx, spare_theta = _take(eq, keep), _take(ctx, keep), None
+                act = act[keep]
                 moving = np.ones(act.size, dtype=bool)
-                everyone = False
-        if final is None:  # only what the shapes need; _solve_exact completes it if asked
-            final = {'theta': theta, 'ends': ends, 'link': link}
-        return theta, final, norm, iterations
+        if rows is None:  # every row was iterated to the end: the state is complete
+            return eq['theta'], eq, norm, iterations
+        rows[0][act], rows[1][act], rows[2][act] = eq['theta'], eq['ends'], eq['link']
+        # only what the shapes need; _solve_exact completes it if asked
+        return rows[0], {'theta': rows[0], 'ends': rows[1], 'link': rows[2]}, norm, iterations
 
     def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
         """Batched Newton on the exact equilibrium.
@@ -1072,8 +1112,24 @@ def _smallest(values: np.ndarray) -> float:
 
 
 def _take(state: dict, rows: np.ndarray) -> dict:
-    """The rows ``rows`` of every batch array in a solver state dict."""
-    return {key: value[rows] for key, value in state.items()}
+    """The rows ``rows`` of every batch array in a solver state dict (work arrays, keys
+    starting with '_', are left out)."""
+    return {key: value[rows] for key, value in state.items() if key[0] != '_'}
+
+
+def _put(state: dict, rows: np.ndarray, part: dict) -> None:
+    """Overwrite the rows ``rows`` of a solver state with the state ``part`` of those rows."""
+    for key in _ROW_STATE_KEYS:
+        state[key][rows] = part[key]
+
+
+def _scratch(state: dict, key: str, shape: tuple) -> np.ndarray:
+    """The float work array ``state[key]`` of this shape, made if missing (its contents are
+    not kept; it is reused when the state's arrays are recycled)."""
+    array = state.get(key)
+    if array is None or array.shape != shape:
+        array = state[key] = np.empty(shape)
+    return array
 
 
 # --------------------------------------------------------------------------- profile helpers
