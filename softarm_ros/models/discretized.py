@@ -299,13 +299,18 @@ def _rotate(angle, x, y):
 # --------------------------------------------------------------------------- arm
 
 
+def _all_finite(values: np.ndarray) -> bool:
+    """No NaN or infinity in ``values`` (a direct ufunc reduction: cheap on small arrays)."""
+    return bool(np.logical_and.reduce(np.isfinite(values), axis=None))
+
+
 def _as_forces(tip_force, batch: int | None = None) -> np.ndarray:
     f = np.asarray(tip_force, dtype=float)
     if f.shape == (2,):
         f = f[None, :]
     if f.ndim != 2 or f.shape[1] != 2:
         raise ValueError(f'tip_force must be (Fx, Fy) [N] or a (B, 2) array, got shape {f.shape}')
-    if not np.all(np.isfinite(f)):
+    if not _all_finite(f):
         raise ValueError(f'tip_force must be finite, got {tip_force!r}')
     if batch is not None and f.shape[0] not in (1, batch):
         raise ValueError(f'tip_force has {f.shape[0]} rows for a batch of {batch}')
@@ -384,7 +389,9 @@ class PlanarArm:
         layout['arcs_per_segment'] = np.array([seg.subsegments for seg in segments])
         layout['flex_stiffness'] = layout['stiffness'][layout['flex_index']]
         layout['inv_flex_stiffness'] = 1.0 / layout['flex_stiffness']  # [rad / (N m)]
-        layout['chord_scale'] = 2.0 * layout['flex_length']  # [m]
+        layout['minus_chord_scale'] = -2.0 * layout['flex_length']  # [m]
+        layout['ones'] = np.ones(layout['flex_index'].size)
+        layout['ones'].flags.writeable = False
         layout['half_length'] = 0.5 * layout['flex_length']  # [m]
         # interface links: element index, length [m], and the arc each follows (flex index)
         links = np.flatnonzero(~flex)
@@ -464,7 +471,7 @@ class PlanarArm:
             p = p[None, :]
         elif p.ndim != 2 or p.shape[1] != s:
             raise ValueError(f'pressures must be a (B, {s}) array, got shape {p.shape}')
-        if not np.all(np.isfinite(p)):
+        if not _all_finite(p):
             raise ValueError(f'pressures must be finite, got {pressures!r}')
         return p
 
@@ -477,9 +484,10 @@ class PlanarArm:
 
     def _flex_moments(self, pressures: np.ndarray) -> np.ndarray:
         """Eq. 3 on the bending arcs only: (B, S) pressures [Pa] -> (B, n) moments [N m]."""
-        per_segment = np.column_stack([seg.pressure_moment(pressures[:, i])
-                                       for i, seg in enumerate(self.segments)])
-        return np.repeat(per_segment, self._layout['arcs_per_segment'], axis=1)
+        per_segment = np.empty(pressures.shape)
+        for i, seg in enumerate(self.segments):
+            per_segment[:, i] = seg.pressure_moment(pressures[:, i])
+        return per_segment.repeat(self._layout['arcs_per_segment'], axis=1)
 
     def _pressure_moment_derivatives(self, pressures: np.ndarray) -> np.ndarray:
         """(B, S) -> (B, S) d M_p / d p of each segment [N m / Pa]."""
@@ -501,6 +509,8 @@ class PlanarArm:
         theta0 = None
         if initial_angles is not None:
             theta0 = self._initial_angles(initial_angles, 1)
+        if method == 'exact':
+            return self._solve_exact(p, f, theta0, single=True)[0]
         return self._solve(p, f, method, theta0)[0]
 
     def solve_many(self, pressures, tip_force=(0.0, 0.0), method: str = 'exact',
@@ -577,6 +587,13 @@ class PlanarArm:
         (z x F)_z = -|F| Im(u z) and z . F = |F| Re(u z) and need no arithmetic with F.
         """
         inv_k = self._layout['inv_flex_stiffness']
+        if f.shape[0] == 1:  # one row: scalar arithmetic
+            force = complex(f[0, 0])
+            magnitude = abs(force)
+            fabs = np.array([[magnitude]])
+            u = np.array([[force.conjugate() / magnitude if magnitude > 0.0 else 1.0 + 0.0j]])
+            return {'mpk': m_p * inv_k, 'fabs': fabs, 'gain': magnitude * inv_k[None, :],
+                    'u': u}
         fabs = np.abs(f)
         loaded = fabs > 0.0
         u = np.conj(f) / np.where(loaded, fabs, 1.0)
@@ -617,11 +634,11 @@ class PlanarArm:
         angle = theta
         if _smallest(abs_min) < 1e-200:
             angle = np.where(work < 1e-200, 1e-300, theta)
-        quarter = np.multiply(angle, 0.25, out=get('_quarter'))
-        w4 = get('_w4')  # e^{i a/4}; its powers give each rotation
+        quarter = np.multiply(angle, -0.25, out=get('_quarter'))  # -a/4
+        w4 = get('_w4')  # e^{-i a/4}; its powers give each rotation
         if w4 is None:
             w4 = np.empty(angle.shape, dtype=complex)
-        sin4, cos4 = w4.imag, w4.real
+        sin4, cos4 = w4.imag, w4.real  # -sin(a/4), cos(a/4)
         np.sin(quarter, out=sin4)
         if angle.size >= _SQRT_COS_MIN_SIZE and \
                 np.maximum.reduce(np.abs(quarter, out=work), axis=None) < 1.5:
@@ -631,19 +648,18 @@ class PlanarArm:
             np.sqrt(cos4, out=cos4)
         else:
             np.cos(quarter, out=cos4)
-        w2c = np.multiply(w4, w4, out=get('w2c'))  # e^{i a/2} for now
+        w2c = np.multiply(w4, w4, out=get('w2c'))  # e^{-i a/2}
         # u e^{i(phi_k + a_k)}: tangent at the end of arc k (the base tangent +x is u)
         turn = np.multiply(w2c, w2c, out=get('turn'))
+        np.conjugate(turn, out=turn)
         np.multiply.accumulate(turn, axis=1, out=turn)
         turn *= ctx['u']
-        np.conjugate(w2c, out=w2c)
         inv = np.divide(1.0, angle, out=get('inv'))
         # Second half of arc k (length l/2, angle a/2, from the midpoint c_k to the end):
         #   (l/2) e^{i(phi + 3a/4)} sin(a/4)/(a/4) = e^{i(phi + a)} e^{-ia/4} (2 l sin(a/4) / a);
         # the first half is the second turned back by a/2, the chord the sum of both.
-        coef = np.multiply(lay['chord_scale'], sin4, out=get('_coef'))
+        coef = np.multiply(lay['minus_chord_scale'], sin4, out=get('_coef'))
         coef *= inv
-        np.conjugate(w4, out=w4)
         second = np.multiply(turn, w4, out=get('second'))
         second *= coef
         chord = np.multiply(second, w2c, out=get('chord'))
@@ -769,8 +785,7 @@ class PlanarArm:
         jac.reshape(jac.shape[0], -1)[:, ::n + 1] = diag
         return jac
 
-    @classmethod
-    def _newton_step(cls, eq, rhs):
+    def _newton_step(self, eq, rhs):
         """Solve J delta = rhs for the semiseparable Jacobian of :meth:`_equilibrium`.
 
         J[k, j] = lower[k] (j < k), upper[j] (j > k), diag[k] (j = k), i.e. J = L + 1 b^T
@@ -789,13 +804,13 @@ class PlanarArm:
             tri = lower[0][None, :] - b[:, None]  # tri[j, k] = L[k, j] for j < k
             tri.reshape(-1)[::n + 1] = diag[0] - b
             y = _dtrsv(tri.T, rhs[0], lower=1)  # tri.T is L in Fortran order: no copy
-            z = _dtrsv(tri.T, np.ones(n), lower=1)
+            z = _dtrsv(tri.T, self._layout['ones'], lower=1)
             by, bz = float(b @ y), 1.0 + float(b @ z)
             if bz != 0.0 and math.isfinite(by) and math.isfinite(bz):
                 return (y - z * (by / bz))[None, :]
-            return cls._dense_step(eq, rhs)
+            return self._dense_step(eq, rhs)
         if batch < _STRUCTURED_MIN_BATCH:
-            return cls._dense_step(eq, rhs)
+            return self._dense_step(eq, rhs)
         # arcs along rows (contiguous for the sweep), in work arrays of the state
         low = _scratch(eq, '_step_lower', (n, batch))
         low[...] = lower.T
@@ -825,7 +840,7 @@ class PlanarArm:
             np.subtract(yz[:, 0].T, delta, out=delta)
         bad = ~np.isfinite(gain) | ~np.isfinite(delta).all(axis=1)
         if bad.any():
-            delta[bad] = cls._dense_step(_take(eq, np.flatnonzero(bad)), rhs[bad])
+            delta[bad] = self._dense_step(_take(eq, np.flatnonzero(bad)), rhs[bad])
         return delta
 
     @classmethod
@@ -844,10 +859,10 @@ class PlanarArm:
         stiffness, tol = self._layout['flex_stiffness'], self.tolerance
         evaluate = self._equilibrium
         eq = evaluate(theta, None, None, ctx)
-        norm = float(np.abs(eq['rho']).max())
+        norm = _inf_norm(eq['rho'])
         if picard and norm > tol:
             trial = evaluate(theta - eq['rho'], None, None, ctx)
-            trial_norm = float(np.abs(trial['rho']).max())
+            trial_norm = _inf_norm(trial['rho'])
             if trial_norm < norm:
                 eq, norm = trial, trial_norm
         iterations = 0
@@ -857,11 +872,11 @@ class PlanarArm:
             delta = self._newton_step(eq, eq['rho'] * stiffness)
             step = 1.0
             trial = evaluate(eq['theta'] - delta, None, None, ctx)
-            trial_norm = float(np.abs(trial['rho']).max())
+            trial_norm = _inf_norm(trial['rho'])
             while not trial_norm < norm and step > 1e-6:  # backtracking
                 step *= 0.5
                 trial = evaluate(eq['theta'] - step * delta, None, None, ctx)
-                trial_norm = float(np.abs(trial['rho']).max())
+                trial_norm = _inf_norm(trial['rho'])
             if not trial_norm < norm:
                 break  # stalled: left to the continuation
             eq, norm = trial, trial_norm
@@ -951,16 +966,15 @@ class PlanarArm:
         # only what the shapes need; _solve_exact completes it if asked
         return rows[0], {'theta': rows[0], 'ends': rows[1], 'link': rows[2]}, norm, iterations
 
-    def _solve_exact(self, p, f, theta0=None, with_jacobian=False):
+    def _solve_exact(self, p, f, theta0=None, with_jacobian=False, single=False):
         """Batched Newton on the exact equilibrium.
 
         Returns (ArmShapes, None) or, with_jacobian, (ArmShapes, (d tip/dp (B, 3, S),
-        d theta/dp (B, n, S))).
+        d theta/dp (B, n, S))); single (one row, no Jacobian): (ArmShape, None).
 
         Starts from the pure-moment arcs (eq. 4 with no load) unless ``theta0`` is given. Rows
         where damped Newton stalls (heavy loads on strongly bent arms) are solved again by
-        continuation in the load from the unloaded shape: 8, then 32 equal load steps, each
-        started from the previous equilibrium - the load applied slowly.
+        :meth:`_continuation` in the load.
         """
         lay = self._layout
         batch = p.shape[0]
@@ -971,20 +985,23 @@ class PlanarArm:
         ctx = self._context(m_p, fc)
         theta = ctx['mpk'].copy() if theta0 is None else theta0
         theta, eq, norm, iterations = self._newton(theta, ctx, picard=theta0 is None)
-        for steps in (8, 32):
-            if (norm <= self.tolerance).all():
-                break
-            failed = np.flatnonzero(~(norm <= self.tolerance))
-            sub_theta = ctx['mpk'][failed]
-            for fraction in np.arange(1, steps + 1) / steps:
-                sub_theta, sub_eq, sub_norm, sub_it = self._newton(
-                    sub_theta, self._context(m_p[failed], fraction * fc[failed]))
-                iterations[failed] += sub_it
-            ends, link = eq['ends'].copy(), eq['link'].copy()
-            ends[failed], link[failed] = sub_eq['ends'], sub_eq['link']
-            theta[failed], norm[failed] = sub_theta, sub_norm
-            eq = {'theta': theta, 'ends': ends, 'link': link}
-        success = np.isfinite(norm) & (norm <= self.tolerance)
+        tol = self.tolerance
+        if not (norm[0] <= tol if batch == 1 else (norm <= tol).all()):
+            theta, eq, norm, iterations = self._continuation(m_p, fc, theta, eq, norm,
+                                                             iterations)
+        if single:  # one ArmShape without the batch containers
+            angles = theta[0].copy() if lay['all_flex'] else self._full_angles(theta)[0]
+            corners = np.zeros(angles.size + 1, dtype=complex)
+            corners[1:] = self._element_ends(eq['ends'], eq['link'], ctx['u'])[0]
+            points = corners.view(float).reshape(angles.size + 1, 2)  # (x, y) pairs
+            residual = float(norm[0])
+            return ArmShape(points=points,
+                            tip=(float(points[-1, 0]), float(points[-1, 1]),
+                                 float(np.add.reduce(angles))),
+                            angles=angles, success=math.isfinite(residual) and residual <= tol,
+                            iterations=int(iterations[0]), residual=residual,
+                            method='exact'), None
+        success = np.isfinite(norm) & (norm <= tol)
         full = theta.copy() if lay['all_flex'] else self._full_angles(theta)
         corners = np.zeros((batch, full.shape[1] + 1), dtype=complex)
         corners[:, 1:] = self._element_ends(eq['ends'], eq['link'], ctx['u'])
@@ -1015,6 +1032,28 @@ class PlanarArm:
         jac[:, 0, :], jac[:, 1, :] = dtip.real, dtip.imag
         jac[:, 2, :] = dtheta.sum(axis=1)
         return shapes, (jac, dtheta)
+
+    def _continuation(self, m_p, fc, theta, eq, norm, iterations):
+        """Solve the rows above the tolerance again by continuation in the load.
+
+        From the unloaded shape, 8, then 32 equal load steps, each started from the previous
+        equilibrium - the load applied slowly. Arguments and result as :meth:`_newton`, plus
+        the pressure moments m_p (B, n) [N m] and complex forces fc (B, 1) [N].
+        """
+        for steps in (8, 32):
+            failed = np.flatnonzero(~(norm <= self.tolerance))
+            if failed.size == 0:
+                break
+            sub_theta = m_p[failed] * self._layout['inv_flex_stiffness']
+            for fraction in np.arange(1, steps + 1) / steps:
+                sub_theta, sub_eq, sub_norm, sub_it = self._newton(
+                    sub_theta, self._context(m_p[failed], fraction * fc[failed]))
+                iterations[failed] += sub_it
+            ends, link = eq['ends'].copy(), eq['link'].copy()
+            ends[failed], link[failed] = sub_eq['ends'], sub_eq['link']
+            theta[failed], norm[failed] = sub_theta, sub_norm
+            eq = {'theta': theta, 'ends': ends, 'link': link}
+        return theta, eq, norm, iterations
 
     # ------------------------------------------------------------------ paper algorithms
 
@@ -1104,6 +1143,11 @@ class PlanarArm:
 def _strictly_lower(n: int) -> np.ndarray:
     """(n, n) mask of the entries below the diagonal."""
     return np.tri(n, n, -1, dtype=bool)
+
+
+def _inf_norm(values: np.ndarray) -> float:
+    """max |values| over the whole array, as a float."""
+    return float(np.maximum.reduce(np.abs(values), axis=None))
 
 
 def _smallest(values: np.ndarray) -> float:
