@@ -49,6 +49,8 @@ PAPER_AREA_VALUES = (65e-6, 125e-6)  # m^2
 _SMALL_ANGLE = 1e-5
 # Batches at least this large use the O(n) structured linear solve instead of dense LAPACK.
 _STRUCTURED_MIN_BATCH = 8
+# Batches without any load are evaluated by blocks of this many rows (work arrays reused).
+_BLOCK_ROWS = 128
 # Arrays at least this large take cos(a/4) from sin(a/4) (one sqrt) instead of np.cos.
 _SQRT_COS_MIN_SIZE = 4096
 # Per-row arrays of an equilibrium state of PlanarArm._equilibrium that depend on theta (the
@@ -634,14 +636,16 @@ class PlanarArm:
         angle = theta
         if _smallest(abs_min) < 1e-200:
             angle = np.where(work < 1e-200, 1e-300, theta)
-        quarter = np.multiply(angle, -0.25, out=get('_quarter'))  # -a/4
-        w4 = get('_w4')  # e^{-i a/4}; its powers give each rotation
+        # Short-lived arrays share memory with results made after them: -a/4 with |theta|,
+        # e^{-ia/4} with the lever arms, the chord factor with rho, |a/4| with 1/a.
+        quarter = np.multiply(angle, -0.25, out=work)  # -a/4
+        w4 = get('lever')  # e^{-i a/4}; its powers give each rotation
         if w4 is None:
             w4 = np.empty(angle.shape, dtype=complex)
         sin4, cos4 = w4.imag, w4.real  # -sin(a/4), cos(a/4)
         np.sin(quarter, out=sin4)
         if angle.size >= _SQRT_COS_MIN_SIZE and \
-                np.maximum.reduce(np.abs(quarter, out=work), axis=None) < 1.5:
+                np.maximum.reduce(np.abs(quarter, out=get('inv')), axis=None) < 1.5:
             # |a/4| < pi/2: cos from sin (cheaper than np.cos on large batches)
             np.multiply(sin4, sin4, out=cos4)
             np.subtract(1.0, cos4, out=cos4)
@@ -658,7 +662,7 @@ class PlanarArm:
         # Second half of arc k (length l/2, angle a/2, from the midpoint c_k to the end):
         #   (l/2) e^{i(phi + 3a/4)} sin(a/4)/(a/4) = e^{i(phi + a)} e^{-ia/4} (2 l sin(a/4) / a);
         # the first half is the second turned back by a/2, the chord the sum of both.
-        coef = np.multiply(lay['minus_chord_scale'], sin4, out=get('_coef'))
+        coef = np.multiply(lay['minus_chord_scale'], sin4, out=get('rho'))
         coef *= inv
         second = np.multiply(turn, w4, out=get('second'))
         second *= coef
@@ -671,18 +675,17 @@ class PlanarArm:
         else:
             link = turn[:, :0]
         ends = np.add.accumulate(chord, axis=1, out=get('ends'))
-        lever = np.subtract(ends[:, -1:], ends, out=get('lever'))
+        lever = np.subtract(ends[:, -1:], ends, out=w4)
         if arcs.size:
             lever[:, arcs] += link
         lever += second  # d_k = r_tip - c_k
         # eq. 4 with the load: K theta = M_p + (d_k x F)_z, (d_k x F)_z = -|F| Im(d_k)
-        rho = np.multiply(lever.imag, ctx['gain'], out=get('rho'))
+        rho = np.multiply(lever.imag, ctx['gain'], out=coef)
         rho += theta
         rho -= ctx['mpk']
         state = {'rho': rho, 'theta': theta, 'abs_min': abs_min, 'w2c': w2c, 'turn': turn,
                  'inv': inv, 'second': second, 'chord': chord, 'link': link, 'ends': ends,
-                 'lever': lever, 'fabs': ctx['fabs'], 'u': ctx['u'], '_work': work,
-                 '_quarter': quarter, '_w4': w4, '_coef': coef}
+                 'lever': lever, 'fabs': ctx['fabs'], 'u': ctx['u'], '_work': work}
         if out is not _FRESH:  # hand the remaining work arrays (Jacobian, step) on
             for key, value in out.items():
                 if key not in state and key[0] == '_':
@@ -761,13 +764,15 @@ class PlanarArm:
             dchord[small] = self._small_angle_derivatives(eq, small)[0]
         return (dchord + 1j * distal) * eq['u'].conj()
 
-    def _element_ends(self, ends, link, u):
+    def _element_ends(self, ends, link, u, out=None):
         """(B, E) complex end point of every element [m] in the base frame, from the running
-        ends and links of :meth:`_equilibrium` in the load frame ``u`` (B, 1)."""
+        ends and links of :meth:`_equilibrium` in the load frame ``u`` (B, 1); written to
+        ``out`` if given."""
         lay = self._layout
         if lay['all_flex']:
-            return ends * u.conj()
-        out = np.empty((ends.shape[0], lay['length'].size), dtype=complex)
+            return np.multiply(ends, u.conj(), out=out)
+        if out is None:
+            out = np.empty((ends.shape[0], lay['length'].size), dtype=complex)
         arcs = lay['link_arcs']
         out[:, lay['flex_index']] = ends
         out[:, lay['flex_index'][arcs]] -= link  # the arc ends where its link starts
@@ -984,7 +989,11 @@ class PlanarArm:
         m_p = self._flex_moments(p)
         ctx = self._context(m_p, fc)
         theta = ctx['mpk'].copy() if theta0 is None else theta0
-        theta, eq, norm, iterations = self._newton(theta, ctx, picard=theta0 is None)
+        if theta0 is None and batch > _BLOCK_ROWS and \
+                not np.logical_or.reduce(ctx['fabs'], axis=None):
+            theta, eq, norm, iterations = self._unloaded(theta, ctx)
+        else:
+            theta, eq, norm, iterations = self._newton(theta, ctx, picard=theta0 is None)
         tol = self.tolerance
         if not (norm[0] <= tol if batch == 1 else (norm <= tol).all()):
             theta, eq, norm, iterations = self._continuation(m_p, fc, theta, eq, norm,
@@ -1003,8 +1012,9 @@ class PlanarArm:
                             method='exact'), None
         success = np.isfinite(norm) & (norm <= tol)
         full = theta.copy() if lay['all_flex'] else self._full_angles(theta)
-        corners = np.zeros((batch, full.shape[1] + 1), dtype=complex)
-        corners[:, 1:] = self._element_ends(eq['ends'], eq['link'], ctx['u'])
+        corners = np.empty((batch, full.shape[1] + 1), dtype=complex)
+        corners[:, 0] = 0.0
+        self._element_ends(eq['ends'], eq['link'], ctx['u'], out=corners[:, 1:])
         points = corners.view(float).reshape(batch, full.shape[1] + 1, 2)  # (x, y) pairs
         tip = np.empty((batch, 3))
         tip[:, :2] = points[:, -1]
@@ -1032,6 +1042,28 @@ class PlanarArm:
         jac[:, 0, :], jac[:, 1, :] = dtip.real, dtip.imag
         jac[:, 2, :] = dtheta.sum(axis=1)
         return shapes, (jac, dtheta)
+
+    def _unloaded(self, theta, ctx):
+        """Shapes of a large batch without any load, from the pure-moment arcs ``theta``.
+
+        With no load the arcs of eq. 4 are the equilibrium; their residual (zero) and
+        geometry are evaluated by blocks of rows that reuse one set of work arrays, keeping
+        only what the shapes need. Arguments and result as :meth:`_newton`.
+        """
+        batch = theta.shape[0]
+        ends = np.empty(theta.shape, dtype=complex)
+        link = np.empty((batch, self._layout['link_arcs'].size), dtype=complex)
+        norm = np.empty(batch)
+        state = None
+        for start in range(0, batch, _BLOCK_ROWS):
+            rows = slice(start, start + _BLOCK_ROWS)
+            state = self._equilibrium(theta[rows], None, None,
+                                      {key: value[rows] for key, value in ctx.items()},
+                                      out=state)
+            ends[rows], link[rows] = state['ends'], state['link']
+            np.maximum.reduce(np.abs(state['rho']), axis=1, out=norm[rows])
+        return theta, {'theta': theta, 'ends': ends, 'link': link}, norm, \
+            np.zeros(batch, dtype=int)
 
     def _continuation(self, m_p, fc, theta, eq, norm, iterations):
         """Solve the rows above the tolerance again by continuation in the load.
