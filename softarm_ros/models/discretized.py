@@ -725,7 +725,8 @@ class PlanarArm:
             x_dchord[small] = -dchord.imag
             x_dhalf[small] = -dhalf.imag
         fabs = eq['fabs']
-        upper = np.subtract(distal, x_dchord, out=x_dchord)  # (r_tip - r_end_j) . F / |F| ...
+        # b_j = (r_tip - r_end_j) . F - (d chord_j / d a x F); the diagonal likewise
+        upper = np.subtract(distal, x_dchord, out=x_dchord)
         upper *= fabs
         diag = np.subtract(distal, x_dhalf, out=x_dhalf)
         diag += 0.5 * second.real
