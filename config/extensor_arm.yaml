@@ -18,18 +18,42 @@ extensor_arm:
   bending_slope: [2.5]         # eq. 12 d(w)
   bending_asymmetry: [1.0]     # eq. 12 e(w)
   max_load: 0.5                # kg, payload range of eq. 12 (paper: 0-0.5 kg)
-pneumatics:
-  supply_pressure: 600000.0    # Pa gauge
-  volume: 2.5e-4               # m^3 per muscle
-  inlet_conductance: 4.0e-9    # m^3/(s Pa)
-  exhaust_conductance: 6.0e-9  # m^3/(s Pa)
-  step: 0.001                  # s
+pneumatics:                    # softarm_ros.sim.pneumatics.PneumaticParams, every muscle
+  pwm_frequency: 30.0          # Hz, valve PWM
+  supply_pressure: 600000.0    # Pa gauge, above eq. 12's 520 kPa saturation
+  volume: 2.5e-4               # m^3 per muscle (257 cm^3 at rest) plus tubing
+  inlet_conductance: 4.0e-9    # m^3/(s Pa), ISO 6358 C, supply -> muscle
+  exhaust_conductance: 6.0e-9  # m^3/(s Pa), ISO 6358 C, muscle -> exhaust
+  step: 0.001                  # s, integration step
 
-# ---- Node suite (issue 6): bringup ------------------------------------------------------------
-# Measured pressures for shape_node: 4 muscles [central, m1, m2, m3]. No simulated bench: with
-# --port the serial bridge supplies them; with --sim only shape_node runs.
-bringup:
+# ---- Node suite (issue 6): the board, the simulated bench and bringup ----------------------
+# Chamber/valve/sensor order: 4 muscles [central, m1 (90 deg), m2 (210 deg), m3 (330 deg)].
+
+hardware:                      # the valve board (keys as in config/valve_board.yaml)
+  valves: 4                    # one 3/2 valve per muscle, order above
+  sensors: 4                   # sensor i measures the muscle of valve i
+  encoders: 0
+  max_pressure: 550000.0       # Pa gauge per muscle: vents above (the paper tests up to 500 kPa)
+  max_duty: 1.0                # highest PWM duty the controllers may command (0..1)
+  watchdog: 0.5                # s without a valve command -> every valve vents
+  report_period: 0.0333333     # s between pressure reports (one per 30 Hz PWM period)
+  pressure_full_scale: 689500.0  # Pa, 0-100 psi sensors (above the 600 kPa supply)
+
+sim:                           # simulated bench (sim_hardware_node, ChamberBench)
+  pressure_noise: 300.0        # Pa, standard deviation of one sensor reading
+  oversample: 8                # readings averaged per published pressure
+
+bringup:                       # softarm bringup config/extensor_arm.yaml --sim
   namespace: /softarm
-  nodes:
+  nodes:                       # pressure_setpoint (Pa per muscle) -> valves -> shape in RViz
+    sim_hardware_node:         # --sim; replaced by serial_bridge_node with --port DEV
+      rate: 30.0               # Hz of simulated time
+      time_scale: 1.0          # simulated s per wall s
+      seed: 0
+    # Tuned on the bench: steps to 100-500 kPa settle within 3 kPa in ~1 s without overshoot
+    # (the arm's kp = 2e-5 rings on these 250 cm^3 muscles).
+    pressure_controller_node:
+      kp: 1.0e-5               # duty per Pa
+      ki: 5.0e-5               # duty per Pa s
     shape_node:
       rate: 30.0               # Hz

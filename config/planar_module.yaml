@@ -13,12 +13,43 @@ planar_module:
   residual_tolerance: 1.0e-9 # m, loop-closure residual accepted as closed
   newton_iterations: 30      # 1, Newton steps on the loop closure before the scipy fallbacks
 
-# ---- Node suite (issue 6): bringup ------------------------------------------------------------
-# Measured pressures for shape_node: 8 muscles [e1+, e1-, e2+, e2-, e3+, e3-, e4+, e4-] (the
-# antagonistic pair of each edge; signed edge pressure P+ - P-). No simulated bench: with
-# --port the serial bridge supplies them; with --sim only shape_node runs (pressure from a bag).
-bringup:
+# ---- Node suite (issue 6): the valves, the board, the simulated bench and bringup ----------
+# Chamber/valve/sensor order: 8 muscles [e1+, e1-, e2+, e2-, e3+, e3-, e4+, e4-], the
+# antagonistic pair of each edge; shape_node reads the signed edge pressure P+ - P-. The model
+# accepts muscle pressures in 0..max_pressure (0-3 bar, paper 004): the supply lies above that
+# range and the board's vent limit inside it, so no reading leaves the model's range.
+
+pneumatics:                    # softarm_ros.sim.pneumatics.PneumaticParams, every muscle
+  pwm_frequency: 30.0          # Hz, valve PWM (paper 002's valves)
+  supply_pressure: 320000.0    # Pa gauge (3.2 bar regulator): just above the 3 bar top of eq. 2
+  volume: 25.0e-6              # m^3, one 175 mm muscle (~20 cm^3) plus tubing
+  inlet_conductance: 5.0e-10   # m^3/(s Pa), ISO 6358 C, supply -> muscle (90 % fill in ~0.4 s)
+  exhaust_conductance: 5.0e-10 # m^3/(s Pa), ISO 6358 C, muscle -> exhaust
+  step: 0.001                  # s, integration step (sub-step PWM edges)
+
+hardware:                      # the valve board (keys as in config/valve_board.yaml)
+  valves: 8                    # one 3/2 valve per muscle, order above (protocol limit: 8)
+  sensors: 8                   # sensor i measures the muscle of valve i (8 ADC inputs: a Mega)
+  encoders: 0
+  max_pressure: 290000.0       # Pa gauge per muscle: vents above; 10 kPa inside the model's 3 bar
+  max_duty: 1.0                # highest PWM duty the controllers may command (0..1)
+  watchdog: 0.5                # s without a valve command -> every valve vents
+  report_period: 0.0333333     # s between pressure reports (one per 30 Hz PWM period)
+  pressure_full_scale: 413700.0  # Pa, 0-60 psi sensors (above the 320 kPa supply)
+
+sim:                           # simulated bench (sim_hardware_node, ChamberBench)
+  pressure_noise: 300.0        # Pa, standard deviation of one sensor reading
+  oversample: 8                # readings averaged per published pressure
+
+bringup:                       # softarm bringup config/planar_module.yaml --sim
   namespace: /softarm
-  nodes:
+  nodes:                       # pressure_setpoint (Pa per muscle) -> valves -> shape in RViz
+    sim_hardware_node:         # --sim; replaced by serial_bridge_node with --port DEV
+      rate: 30.0               # Hz of simulated time
+      time_scale: 1.0          # simulated s per wall s
+      seed: 0
+    pressure_controller_node:  # tuned on the bench: steps settle within 3 kPa in < 1 s
+      kp: 2.0e-5               # duty per Pa
+      ki: 1.0e-4               # duty per Pa s
     shape_node:
       rate: 30.0               # Hz (paper 004: shape estimate at 30 Hz)

@@ -11,11 +11,43 @@ timoshenko:
   max_pressure: 160000.0     # Pa, top of the linear actuation range (paper: 0-160 kPa)
   elements: 1                # 1, default element count: 1 = the paper's single element
 
-# ---- Node suite (issue 6): bringup ------------------------------------------------------------
-# Measured pressures for shape_node: 3 chambers [1 (+y), 2 (+120 deg), 3 (+240 deg)]. No
-# simulated bench: with --port the serial bridge supplies them; with --sim only shape_node runs.
-bringup:
+# ---- Node suite (issue 6): the valves, the board, the simulated bench and bringup ----------
+# Chamber/valve/sensor order: [1 (+y), 2 (+120 deg), 3 (+240 deg)]. Paper 001 drives the
+# chambers hydraulically; the simulated bench uses the project's PWM valves and air chambers
+# instead (the model only sees the chamber pressures). The model accepts 0..160 kPa: the supply
+# lies above that range and the board's vent limit inside it, so no reading leaves it.
+
+pneumatics:                    # softarm_ros.sim.pneumatics.PneumaticParams, every chamber
+  pwm_frequency: 30.0          # Hz, valve PWM
+  supply_pressure: 200000.0    # Pa gauge, above the model's 160 kPa linear range
+  volume: 5.0e-6               # m^3, one 6 mm x 45 mm chamber (1.3 cm^3) plus tubing
+  inlet_conductance: 1.0e-10   # m^3/(s Pa), ISO 6358 C, supply -> chamber (90 % fill in ~0.35 s)
+  exhaust_conductance: 1.0e-10 # m^3/(s Pa), ISO 6358 C, chamber -> exhaust
+  step: 0.001                  # s, integration step (sub-step PWM edges)
+
+hardware:                      # the valve board (keys as in config/valve_board.yaml)
+  valves: 3                    # one 3/2 valve per chamber, order above
+  sensors: 3                   # sensor i measures the chamber of valve i
+  encoders: 0
+  max_pressure: 150000.0       # Pa gauge per chamber: vents above; 10 kPa inside the 160 kPa
+  max_duty: 1.0                # highest PWM duty the controllers may command (0..1)
+  watchdog: 0.5                # s without a valve command -> every valve vents
+  report_period: 0.0333333     # s between pressure reports (one per 30 Hz PWM period)
+  pressure_full_scale: 206800.0  # Pa, 0-30 psi sensors (above the 200 kPa supply)
+
+sim:                           # simulated bench (sim_hardware_node, ChamberBench)
+  pressure_noise: 300.0        # Pa, standard deviation of one sensor reading
+  oversample: 8                # readings averaged per published pressure
+
+bringup:                       # softarm bringup config/timoshenko_segment.yaml --sim
   namespace: /softarm
-  nodes:
+  nodes:                       # pressure_setpoint (Pa per chamber) -> valves -> shape in RViz
+    sim_hardware_node:         # --sim; replaced by serial_bridge_node with --port DEV
+      rate: 30.0               # Hz of simulated time
+      time_scale: 1.0          # simulated s per wall s
+      seed: 0
+    pressure_controller_node:  # tuned on the bench: steps settle within 3 kPa in < 1 s
+      kp: 2.0e-5               # duty per Pa
+      ki: 1.0e-4               # duty per Pa s
     shape_node:
       rate: 30.0               # Hz

@@ -3,7 +3,10 @@
 A profile's ``pneumatics`` section gives :class:`PneumaticParams` keys, its ``hardware``
 section the board's limits (``max_pressure`` per chamber [Pa], ``max_duty``, ``watchdog`` [s])
 and its ``sim`` section the bench's own knobs (mechanical lag, tip load, sensor noise). Which
-bench is built follows from the model sections present: ``arm`` → :class:`ArmBench`.
+bench is built follows from the model sections present: ``arm`` → :class:`ArmBench`,
+``joint`` → :class:`JointBench`, ``extensor`` (the muscle alone) → :class:`ExtensorBench`, and
+``timoshenko`` / ``planar_module`` / ``extensor_arm`` → :class:`ChamberBench` (robots whose
+shape the model predicts from the chamber pressures alone).
 """
 
 from __future__ import annotations
@@ -14,7 +17,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from softarm_ros.profile import ProfileError, section
-from softarm_ros.sim.pneumatics import PneumaticParams
+from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
+from softarm_ros.sim.sensors import (Sensor, SensorParams, board_pressure_sensor_params,
+                                     pressure_sensor_params)
 
 # The board's keys (shared with the hardware link, config/valve_board.yaml).
 HARDWARE_KEYS = {'name', 'valves', 'sensors', 'encoders', 'pwm_frequency', 'watchdog',
@@ -24,6 +29,14 @@ HARDWARE_DEFAULTS = {'max_pressure': 120e3, 'max_duty': 1.0, 'watchdog': 0.5,
                      'report_period': 1.0 / 30.0}
 SIM_KEYS = {'mechanical_time_constant', 'tip_force', 'pressure_noise', 'angle_noise',
             'oversample', 'conductance_spread'}
+# Robots whose shape the model predicts from chamber pressures alone: model section ->
+# (robot name, chamber/valve order as shape_node reads it, softarm_ros.models.predictors).
+# In the predictors' order of precedence, for a profile with several such sections.
+CHAMBER_ROBOTS = {
+    'timoshenko': ('timoshenko_segment', ('chamber_1', 'chamber_2', 'chamber_3')),
+    'planar_module': ('planar_module', ('e1+', 'e1-', 'e2+', 'e2-', 'e3+', 'e3-', 'e4+', 'e4-')),
+    'extensor_arm': ('extensor_arm', ('central', 'm1', 'm2', 'm3')),
+}
 
 
 def _checked(profile: Mapping[str, Any], name: str, known) -> dict:
@@ -81,7 +94,6 @@ def build_bench(profile: Mapping[str, Any], seed: int = 0):
     pneumatics = pneumatic_params(profile)
     if 'arm' in profile:
         from softarm_ros.sim.arm import ArmBench
-        from softarm_ros.sim.sensors import SensorParams, board_pressure_sensor_params
 
         pressure = board_pressure_sensor_params(pneumatics.supply_pressure,
                                          float(sim.get('pressure_noise', 300.0)))
@@ -99,9 +111,11 @@ def build_bench(profile: Mapping[str, Any], seed: int = 0):
     if 'extensor' in profile and 'extensor_arm' not in profile:
         return ExtensorBench(profile, seed=seed,
                              pressure_noise=float(sim.get('pressure_noise', 300.0)))
+    if any(name in profile for name in CHAMBER_ROBOTS):
+        return ChamberBench.from_profile(profile, seed=seed)
     where = profile.get('_path', 'profile')
     raise ProfileError(f'{where}: no robot model section the simulator knows (arm, joint, '
-                       f'extensor muscle)')
+                       f'extensor muscle, {", ".join(CHAMBER_ROBOTS)})')
 
 
 @dataclass(frozen=True)
@@ -155,7 +169,6 @@ class JointBench(_PlantBench):
     def __init__(self, profile: Mapping[str, Any], seed: int = 0,
                  pressure_noise: float = 300.0) -> None:
         from softarm_ros.sim.joint import joint_plant_from_profile
-        from softarm_ros.sim.sensors import Sensor, board_pressure_sensor_params
 
         self.plant = joint_plant_from_profile(profile, seed=seed)
         self.pressure_sensor = Sensor(board_pressure_sensor_params(
@@ -188,7 +201,6 @@ class ExtensorBench(_PlantBench):
     def __init__(self, profile: Mapping[str, Any], seed: int = 0,
                  pressure_noise: float = 300.0) -> None:
         from softarm_ros.sim.extensor import ExtensorPlant
-        from softarm_ros.sim.sensors import Sensor, board_pressure_sensor_params
 
         self.plant = ExtensorPlant.from_profile(profile, seed=seed)
         self.pressure_sensor = Sensor(board_pressure_sensor_params(
@@ -204,3 +216,114 @@ class ExtensorBench(_PlantBench):
         return BenchReading(time=self.plant.time,
                             pressure=self.pressure_sensor.measure(self.true_pressure),
                             joint_names=self.joint_names, joint_positions=np.array([length]))
+
+
+class ChamberBench(_PlantBench):
+    """N PWM valves and chambers with their pressure sensors, and nothing else.
+
+    The bench of a robot whose shape the model predicts from the chamber pressures alone
+    (Timoshenko segment, planar module, extensor arm; :data:`CHAMBER_ROBOTS` gives their
+    chamber orders). One shared :class:`PneumaticPlant` with ``len(chambers)`` chambers (the
+    profile's ``pneumatics`` section); every :meth:`step` reports the mean of ``oversample``
+    pressure readings spread evenly over the step (an oversampled ADC, as :class:`ArmBench`
+    does), which averages the PWM ripple out of the measurement. There are no joints
+    (``joint_names`` is empty) and no true tip (``tip`` is None): the only truth such a bench
+    could give is the same model shape_node already evaluates, so it gives none.
+
+    Parameters
+    ----------
+    chambers : sequence of str, chamber/valve names in the order of ``pressure`` and
+        ``valve_command`` (N = its length).
+    pneumatics : PneumaticParams, shared by every chamber (default: PneumaticParams()).
+    pressure_sensor : SensorParams of one pressure reading [Pa] (default: the valve board's
+        sensor for the supply, :func:`board_pressure_sensor_params`).
+    oversample : int >= 1, readings averaged per step.
+    conductance_spread : relative spread of the chambers' valve conductances (0 = identical).
+    seed : int, seeds the conductance spread and the sensor noise; same seed, same readings.
+    robot : str, name reported in diagnostics.
+    """
+
+    joint_names = ()
+
+    def __init__(self, chambers, pneumatics: PneumaticParams | None = None,
+                 pressure_sensor: SensorParams | None = None, oversample: int = 8,
+                 conductance_spread: float = 0.0, seed: int = 0, robot: str = 'chambers'
+                 ) -> None:
+        names = tuple(str(name) for name in chambers)
+        if not names:
+            raise ValueError('a chamber bench needs at least one chamber')
+        if len(set(names)) != len(names):
+            raise ValueError(f'chamber names must be distinct, got {names}')
+        if int(oversample) != oversample or int(oversample) < 1:
+            raise ValueError(f'oversample must be an integer >= 1, got {oversample!r}')
+        self.robot = str(robot)
+        self.chambers = names
+        self.n_valves = len(names)
+        self.oversample = int(oversample)
+        plant_seed, sensor_seed = (int(s.generate_state(1)[0])
+                                   for s in np.random.SeedSequence(seed).spawn(2))
+        self.plant = PneumaticPlant(pneumatics, n_chambers=self.n_valves, seed=plant_seed,
+                                    conductance_spread=conductance_spread)
+        self.pressure_sensor = Sensor(pressure_sensor or board_pressure_sensor_params(
+            self.plant.params.supply_pressure), seed=sensor_seed)
+        self._duty = np.zeros(self.n_valves)
+
+    @classmethod
+    def from_profile(cls, profile: Mapping[str, Any], seed: int = 0) -> 'ChamberBench':
+        """The bench of the first :data:`CHAMBER_ROBOTS` model section in ``profile``.
+
+        Sections read: ``pneumatics`` (the chambers), ``hardware`` (``valves`` and ``sensors``
+        must equal the model's chamber count; ``pressure_full_scale`` [Pa] is the sensor range,
+        default the board's sensor for the supply), ``sim`` (``pressure_noise`` [Pa] per
+        reading, default ``hardware.pressure_noise`` or 300 Pa; ``oversample``;
+        ``conductance_spread``). Raises ProfileError naming an inconsistency.
+        """
+        where = profile.get('_path', 'profile')
+        model = next((name for name in CHAMBER_ROBOTS if name in profile), None)
+        if model is None:
+            raise ProfileError(f'{where}: no chamber-only robot section '
+                               f'({", ".join(CHAMBER_ROBOTS)})')
+        robot, chambers = CHAMBER_ROBOTS[model]
+        sim = _checked(profile, 'sim', SIM_KEYS)
+        hardware = _checked(profile, 'hardware', HARDWARE_KEYS)
+        for key in ('valves', 'sensors'):
+            if key in hardware and int(hardware[key]) != len(chambers):
+                raise ProfileError(
+                    f'{where}: hardware.{key} is {hardware[key]} but the {model} model reads '
+                    f'{len(chambers)} chambers {list(chambers)}')
+        pneumatics = pneumatic_params(profile)
+        noise = float(sim.get('pressure_noise', hardware.get('pressure_noise', 300.0)))
+        if 'pressure_full_scale' in hardware:
+            full_scale = float(hardware['pressure_full_scale'])
+            limit = hardware_limits(profile)['max_pressure']
+            if not full_scale > limit:
+                raise ProfileError(f'{where}: hardware.pressure_full_scale {full_scale:g} Pa '
+                                   f'must exceed max_pressure {limit:g} Pa (the sensor would '
+                                   'saturate below the vent limit)')
+            sensor = pressure_sensor_params(full_scale, noise_std=noise)
+        else:
+            sensor = board_pressure_sensor_params(pneumatics.supply_pressure, noise)
+        return cls(chambers, pneumatics, pressure_sensor=sensor,
+                   oversample=int(sim.get('oversample', 8)),
+                   conductance_spread=float(sim.get('conductance_spread', 0.0)), seed=seed,
+                   robot=robot)
+
+    @property
+    def true_pressure(self) -> np.ndarray:
+        """True chamber gauge pressures [Pa], shape (N,)."""
+        return self.plant.pressure
+
+    def step(self, duration: float) -> BenchReading:
+        """Hold the duties for ``duration`` s (whole plant steps); return the mean reading."""
+        if not np.isfinite(duration) or duration <= 0.0:
+            raise ValueError(f'duration must be finite and > 0, got {duration!r}')
+        self.plant.set_duty(self._duty)
+        plant_step = self.plant.params.step
+        total = max(self.oversample, int(round(duration / plant_step)))
+        # Whole plant steps, split as evenly as possible over the oversampled readings.
+        bounds = np.round(np.linspace(0, total, self.oversample + 1)).astype(int)
+        readings = np.zeros(self.n_valves)
+        for n_steps in np.diff(bounds):
+            readings += self.pressure_sensor.measure(self.plant.advance(n_steps * plant_step))
+        return BenchReading(time=self.plant.time, pressure=readings / self.oversample,
+                            joint_names=self.joint_names, joint_positions=np.zeros(0))
