@@ -16,8 +16,10 @@ planar_module:
 # ---- Node suite (issue 6): the valves, the board, the simulated bench and bringup ----------
 # Chamber/valve/sensor order: 8 muscles [e1+, e1-, e2+, e2-, e3+, e3-, e4+, e4-], the
 # antagonistic pair of each edge; shape_node reads the signed edge pressure P+ - P-. The model
-# accepts muscle pressures in 0..max_pressure (0-3 bar, paper 004): the supply lies above that
-# range and the board's vent limit inside it, so no reading leaves the model's range.
+# accepts muscle pressures in 0..max_pressure (0-3 bar, paper 004), but eq. 1-3 give a bending
+# angle phi = l / r of pi, the loop's limit, already at 296.6 kPa. The supply lies above the
+# range; the board's vent limit, 280 kPa, keeps every reading below 296.6 kPa: at full duty the
+# once-per-report over-pressure vent lets a muscle reach 293.6 kPa (reports up to ~287 kPa).
 
 pneumatics:                    # softarm_ros.sim.pneumatics.PneumaticParams, every muscle
   pwm_frequency: 30.0          # Hz, valve PWM (paper 002's valves)
@@ -31,7 +33,7 @@ hardware:                      # the valve board (keys as in config/valve_board.
   valves: 8                    # one 3/2 valve per muscle, order above (protocol limit: 8)
   sensors: 8                   # sensor i measures the muscle of valve i (8 ADC inputs: a Mega)
   encoders: 0
-  max_pressure: 290000.0       # Pa gauge per muscle: vents above; 10 kPa inside the model's 3 bar
+  max_pressure: 280000.0       # Pa gauge per muscle: vents above (phi < pi, see above)
   max_duty: 1.0                # highest PWM duty the controllers may command (0..1)
   watchdog: 0.5                # s without a valve command -> every valve vents
   report_period: 0.0333333     # s between pressure reports (one per 30 Hz PWM period)

@@ -15,7 +15,8 @@ timoshenko:
 # Chamber/valve/sensor order: [1 (+y), 2 (+120 deg), 3 (+240 deg)]. Paper 001 drives the
 # chambers hydraulically; the simulated bench uses the project's PWM valves and air chambers
 # instead (the model only sees the chamber pressures). The model accepts 0..160 kPa: the supply
-# lies above that range and the board's vent limit inside it, so no reading leaves it.
+# lies above that range; the board's vent limit, 145 kPa, keeps the chambers inside it: at full
+# duty the once-per-report over-pressure vent lets a chamber reach 157.8 kPa (reports ~152 kPa).
 
 pneumatics:                    # softarm_ros.sim.pneumatics.PneumaticParams, every chamber
   pwm_frequency: 30.0          # Hz, valve PWM
@@ -29,7 +30,7 @@ hardware:                      # the valve board (keys as in config/valve_board.
   valves: 3                    # one 3/2 valve per chamber, order above
   sensors: 3                   # sensor i measures the chamber of valve i
   encoders: 0
-  max_pressure: 150000.0       # Pa gauge per chamber: vents above; 10 kPa inside the 160 kPa
+  max_pressure: 145000.0       # Pa gauge per chamber: vents above (see above)
   max_duty: 1.0                # highest PWM duty the controllers may command (0..1)
   watchdog: 0.5                # s without a valve command -> every valve vents
   report_period: 0.0333333     # s between pressure reports (one per 30 Hz PWM period)
