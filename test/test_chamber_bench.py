@@ -11,7 +11,9 @@ import copy
 import numpy as np
 import pytest
 
+from softarm_ros.models.planar_module import PlanarModule
 from softarm_ros.models.predictors import predictor_for
+from softarm_ros.models.timoshenko import TimoshenkoSegment
 from softarm_ros.profile import ProfileError, load_profile
 from softarm_ros.sim.bench import CHAMBER_ROBOTS, ChamberBench, build_bench, pneumatic_params
 from softarm_ros.sim.pneumatics import PneumaticPlant
@@ -162,3 +164,48 @@ def test_profile_precedence_is_kept_for_arm_joint_and_muscle():
     arm = copy.deepcopy(load_profile('two_segment_arm'))
     arm['timoshenko'] = load_profile('timoshenko_segment')['timoshenko']
     assert type(build_bench(arm)).__name__ == 'ArmBench'
+
+
+def _model_accepts(profile: dict, pressure: float) -> bool:
+    """Whether the profile's model evaluates ``pressure`` [Pa] on its first chamber (others
+    vented) without raising ValueError."""
+    try:
+        if 'timoshenko' in profile:
+            TimoshenkoSegment.from_dict(profile['timoshenko']).tip_pose([pressure, 0.0, 0.0])
+        else:
+            module = PlanarModule.from_dict(profile['planar_module'])
+            module.solve(module.bending_angles([pressure, 0.0, 0.0, 0.0]))
+    except ValueError:
+        return False
+    return True
+
+
+def test_planar_module_range_ends_where_phi_reaches_pi():
+    """Eq. 1-3 (phi = l / r) pass pi at 296.6 kPa, below the nominal 3 bar: the model refuses
+    pressures above it (the profile's vent limit is chosen below it)."""
+    profile = load_profile('planar_module')
+    assert _model_accepts(profile, 296.5e3)
+    assert not _model_accepts(profile, 296.7e3)
+
+
+@pytest.mark.parametrize('name', ['planar_module', 'timoshenko_segment'])
+def test_vent_limit_keeps_a_full_duty_chamber_inside_the_models_range(name):
+    """Worst case of sim_hardware_node's firmware-like rule (a chamber above max_pressure
+    vents, checked once per report): full duty against the limit, over PWM phases.
+
+    Truth: the models' own ranges -- TimoshenkoSegment accepts 0..160 kPa, PlanarModule
+    needs phi = l / r <= pi (eq. 1-3), which its 3 bar top exceeds (296.6 kPa is the edge).
+    The peak is the true (instantaneous) pressure, above any report mean.
+    """
+    profile = load_profile(name)
+    limit = float(profile['hardware']['max_pressure'])
+    peak = 0.0
+    for phase in np.linspace(0.0, STEP, 5, endpoint=False):
+        plant = PneumaticPlant(pneumatic_params(profile), 1)
+        plant.set_duty([1.0])
+        plant.advance(phase)
+        for _ in range(90):  # 3 s of reports
+            plant.set_duty([0.0 if plant.pressure[0] > limit else 1.0])
+            peak = max(peak, float(plant.advance_trace(STEP).max()))
+    assert peak > limit  # the rule really was exercised
+    assert _model_accepts(profile, peak), f'{name}: {peak:.0f} Pa'
