@@ -199,13 +199,15 @@ def test_pressure_setpoint_drives_the_chambers_and_the_shape(chamber_stack):
     assert not shape_failures(rec)
 
 
-MODEL_TOP = {  # Pa: a setpoint at the top of each bounded model's range (papers 004, 001)
+MODEL_TOP = {  # Pa: a setpoint at the top of each bounded model's range (papers 004, 001);
+    # the extensor arm's eq. 12 saturates at 520 kPa instead of ending
     'planar_module': [3.0e5, 0.0, 0.0, 0.0, 3.0e5, 0.0, 0.0, 0.0],  # 3 bar on e1+ and e3+
     'timoshenko_segment': [160e3, 0.0, 160e3],
 }
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.parametrize('chamber_stack', sorted(MODEL_TOP), indirect=True)
 def test_a_setpoint_at_the_models_top_is_held_inside_the_models_range(chamber_stack):
     """A setpoint at the model's nominal top (3 bar, 160 kPa) is clipped to the board's vent
     limit, where the PI and the once-per-report over-pressure vent hold the chamber; every
@@ -215,8 +217,6 @@ def test_a_setpoint_at_the_models_top_is_held_inside_the_models_range(chamber_st
     phi = l / r <= pi, which eq. 2 passes at 296.6 kPa, below its nominal 3 bar (the model is
     called on every reading shape_node received)."""
     name, profile, ros, rec = chamber_stack
-    if name not in MODEL_TOP:
-        pytest.skip(f'{name}: the extensor arm model has no upper pressure bound')
     limit = float(profile['hardware']['max_pressure'])
     n_tips = len(rec['tip'])
     readings = settle(ros, rec, MODEL_TOP[name])
@@ -232,3 +232,74 @@ def test_a_setpoint_at_the_models_top_is_held_inside_the_models_range(chamber_st
         model_tip(profile, reading)
     wait_until(lambda: len(rec['tip']) >= n_tips + TIPS, WALL_TIMEOUT, 'more tip poses')
     assert not shape_failures(rec)
+
+
+def _settled(recorder, setpoint, count: int = 30) -> bool:
+    """The last ``count`` readings: mean within PRESSURE_TOLERANCE of ``setpoint``, each
+    within READING_TOLERANCE."""
+    last = np.array([m.data for m in recorder.messages()[-count:]])
+    return len(last) == count and bool(
+        np.all(np.abs(last.mean(axis=0) - setpoint) <= PRESSURE_TOLERANCE)
+        and np.all(np.abs(last - setpoint) <= READING_TOLERANCE))
+
+
+@pytest.mark.timeout(180)
+def test_planar_module_on_the_simulated_8_valve_board_over_a_pty(tmp_path):
+    """--port: the planar module's 8 valves and 8 sensors (the protocol's MAX_CHANNELS) on the
+    simulated Arduino over a real pseudo-terminal, in real time: the bringup plan with
+    serial_bridge_node brings the readings to the setpoint and tip_pose to the model's tip
+    there (same tolerances as in simulation); shutdown leaves the board all-vent.
+
+    Report settings as in the board demo (softarm_ros.nodes._stack_demo): the board reports
+    every 10 ms and on every host frame, and the pressure PI steps once per report with
+    ``sensor_rate`` = 100 Hz; the EventsExecutor holds the real-time rates.
+    """
+    from softarm_ros.hardware.sim_arduino import from_profile
+    from softarm_ros.nodes._bringup import Bringup
+    from softarm_ros.nodes._stack_demo import BOARD_REPORT_PERIOD
+
+    name = 'planar_module'
+    profile = load_profile(name)
+    setpoint = np.array(SETPOINTS[name])
+    link = str(tmp_path / 'ttySOFTARM')
+    board_profile = {**profile, 'hardware': {**profile['hardware'],
+                                             'report_period': BOARD_REPORT_PERIOD}}
+    board = from_profile(board_profile, link=link, seed=0).start()
+    assert board.hardware.valves == board.hardware.sensors == setpoint.size == 8
+    stack = stop = spinner = None
+    ros = RosHarness()
+    pressures = ros.record('pressure', Float64MultiArray)
+    tips = ros.record('tip_pose', PoseStamped)
+    try:
+        extra = {'serial_bridge_node': {'report_period': BOARD_REPORT_PERIOD},
+                 'pressure_controller_node': {'sensor_rate': 1.0 / BOARD_REPORT_PERIOD}}
+        stack = Bringup(profile, mode='port', port=link, extra=extra, executor='events')
+        assert set(stack.nodes) == {'serial_bridge_node', 'pressure_controller_node',
+                                    'shape_node'}
+        stop = threading.Event()
+
+        def spin() -> None:
+            while not stop.is_set():
+                stack.spin_once(0.05)
+
+        spinner = threading.Thread(target=spin, daemon=True)
+        spinner.start()
+        ros.wait_for_subscribers('pressure_setpoint', Float64MultiArray, timeout=WALL_TIMEOUT)
+        wait_until(lambda: len(pressures) > 10, WALL_TIMEOUT, 'board readings')
+        assert len(pressures.last().data) == 8
+        ros.publish('pressure_setpoint', Float64MultiArray(data=[float(v) for v in setpoint]))
+        wait_until(lambda: _settled(pressures, setpoint), WALL_TIMEOUT,
+                   'the 8 readings to settle at the setpoint')
+        tip = median_tip(tips, len(tips))
+    finally:
+        if spinner is not None:
+            stop.set()
+            spinner.join(timeout=10.0)
+        if stack is not None:
+            stack.shutdown()
+        board.stop()
+        ros.shutdown()
+    assert max(board.applied[-1][1]) == 0.0  # the last command the board applied vents
+    limit = float(profile['hardware']['max_pressure'])
+    expected = model_tip(profile, setpoint)
+    assert np.linalg.norm(tip - expected) <= tip_tolerance(profile, setpoint, limit)
