@@ -50,10 +50,11 @@ bringup:                       # softarm bringup config/extensor_arm.yaml --sim
       rate: 30.0               # Hz of simulated time
       time_scale: 1.0          # simulated s per wall s
       seed: 0
-    # Tuned on the bench: steps to 100-500 kPa settle within 3 kPa in ~1 s without overshoot
-    # (the arm's kp = 2e-5 rings on these 250 cm^3 muscles).
+    # Tuned on the bench and on the board loop (30 Hz readings ~1.5 samples old): settles
+    # within 1 kPa in ~2 s (1e-5 / 5e-5 limit-cycled on the board at 300 kPa; the arm's
+    # 2e-5 rings on these 250 cm^3 muscles even in simulation).
     pressure_controller_node:
-      kp: 1.0e-5               # duty per Pa
-      ki: 5.0e-5               # duty per Pa s
+      kp: 5.0e-6               # duty per Pa
+      ki: 2.5e-5               # duty per Pa s
     shape_node:
       rate: 30.0               # Hz

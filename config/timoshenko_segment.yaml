@@ -47,8 +47,10 @@ bringup:                       # softarm bringup config/timoshenko_segment.yaml 
       rate: 30.0               # Hz of simulated time
       time_scale: 1.0          # simulated s per wall s
       seed: 0
-    pressure_controller_node:  # tuned on the bench: steps settle within 3 kPa in < 1 s
-      kp: 2.0e-5               # duty per Pa
-      ki: 1.0e-4               # duty per Pa s
+    # PI tuned for the board loop too (30 Hz readings ~1.5 samples old: period mean plus
+    # publish tick); the arm's 2e-5 / 1e-4 limit-cycled there by +-30 kPa (planar).
+    pressure_controller_node:  # settles within 1 kPa in ~2 s on sim and board alike
+      kp: 1.0e-5               # duty per Pa
+      ki: 5.0e-5               # duty per Pa s
     shape_node:
       rate: 30.0               # Hz

@@ -37,6 +37,11 @@ class Recorder:
         with self.lock:
             self.items.append((time.monotonic(), msg))
 
+    def stamped(self) -> list[tuple[float, Any]]:
+        """(arrival time [s, time.monotonic], message) pairs, oldest first (a copy)."""
+        with self.lock:
+            return list(self.items)
+
     def messages(self) -> list:
         with self.lock:
             return [m for _, m in self.items]

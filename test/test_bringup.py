@@ -8,6 +8,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -19,6 +20,8 @@ from softarm_ros.nodes._bringup import plan
 from softarm_ros.profile import ProfileError, load_profile
 
 WALL_TIMEOUT = 60.0  # s
+HOLD = 3.0  # s a goal is held over the board before the rate and pressures are checked
+RATE_WINDOW = 2.0  # s of readings the rate and the mean are taken over
 
 
 def test_plan_takes_nodes_and_parameters_from_the_profile():
@@ -107,6 +110,7 @@ def test_bringup_on_the_simulated_board_over_a_pty_vents_on_sigint(tmp_path):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ros = RosHarness()
     pressures = ros.record('pressure', Float64MultiArray)
+    setpoints = ros.record('pressure_setpoint', Float64MultiArray)
     proc = None
     try:
         wait_until(link.exists, WALL_TIMEOUT, 'the simulated board')
@@ -120,6 +124,11 @@ def test_bringup_on_the_simulated_board_over_a_pty_vents_on_sigint(tmp_path):
         ros.publish('tip_goal', goal)
         wait_until(lambda: pressures.last() is not None and max(pressures.last().data) > 10e3,
                    WALL_TIMEOUT, 'a chamber pressure above 10 kPa')
+        # Hold the goal: the loop runs at the profile's 30 Hz and the chambers settle at the
+        # IK's setpoints (the same figures a lab sees with `softarm bringup --port`).
+        time.sleep(HOLD)
+        held = [m for t, m in pressures.stamped() if t > time.monotonic() - RATE_WINDOW]
+        setpoint = setpoints.last()
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=WALL_TIMEOUT)
         board.send_signal(signal.SIGINT)
@@ -141,6 +150,14 @@ def test_bringup_on_the_simulated_board_over_a_pty_vents_on_sigint(tmp_path):
     assert vents, 'the board was never told to vent'
     later = [e['duties'] for e in log[vents[-1]:] if e['event'] == 'duties']
     assert all(max(d) == 0.0 for d in later), log[max(0, vents[-1] - 8):]
+    # A healthy link: one boot, no watchdog vent, readings at the profile's 30 Hz (+-10 %),
+    # the chambers at their setpoints.
+    assert [e['event'] for e in log].count('boot') == 1, [e for e in log if e['event'] == 'boot']
+    assert not [e for e in log if e['event'] == 'vent' and e['reason'] == 'watchdog']
+    rate = len(held) / RATE_WINDOW
+    assert abs(rate - 30.0) <= 3.0, f'{rate:.1f} readings/s'
+    mean = np.mean([m.data for m in held], axis=0)
+    np.testing.assert_allclose(mean, setpoint.data, atol=1e3)
 
 
 def test_launch_files_and_rviz_config_are_well_formed():

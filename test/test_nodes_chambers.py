@@ -250,30 +250,25 @@ def test_planar_module_on_the_simulated_8_valve_board_over_a_pty(tmp_path):
     serial_bridge_node brings the readings to the setpoint and tip_pose to the model's tip
     there (same tolerances as in simulation); shutdown leaves the board all-vent.
 
-    Report settings as in the board demo (softarm_ros.nodes._stack_demo): the board reports
-    every 10 ms and on every host frame, and the pressure PI steps once per report with
-    ``sensor_rate`` = 100 Hz; the EventsExecutor holds the real-time rates.
+    The profile's own settings, as ``softarm bringup planar_module --port`` runs them: the
+    bridge publishes the newest board report every ``report_period`` (30 Hz), the pressure PI
+    steps once per reading with ``sensor_rate`` = 30 Hz, bringup's default EventsExecutor.
     """
     from softarm_ros.hardware.sim_arduino import from_profile
     from softarm_ros.nodes._bringup import Bringup
-    from softarm_ros.nodes._stack_demo import BOARD_REPORT_PERIOD
 
     name = 'planar_module'
     profile = load_profile(name)
     setpoint = np.array(SETPOINTS[name])
     link = str(tmp_path / 'ttySOFTARM')
-    board_profile = {**profile, 'hardware': {**profile['hardware'],
-                                             'report_period': BOARD_REPORT_PERIOD}}
-    board = from_profile(board_profile, link=link, seed=0).start()
+    board = from_profile(profile, link=link, seed=0).start()
     assert board.hardware.valves == board.hardware.sensors == setpoint.size == 8
     stack = stop = spinner = None
     ros = RosHarness()
     pressures = ros.record('pressure', Float64MultiArray)
     tips = ros.record('tip_pose', PoseStamped)
     try:
-        extra = {'serial_bridge_node': {'report_period': BOARD_REPORT_PERIOD},
-                 'pressure_controller_node': {'sensor_rate': 1.0 / BOARD_REPORT_PERIOD}}
-        stack = Bringup(profile, mode='port', port=link, extra=extra, executor='events')
+        stack = Bringup(profile, mode='port', port=link)  # the profile's own settings
         assert set(stack.nodes) == {'serial_bridge_node', 'pressure_controller_node',
                                     'shape_node'}
         stop = threading.Event()

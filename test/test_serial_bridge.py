@@ -383,7 +383,9 @@ def _noise_run(ros, tmp_path, duration):
         errors = [m for t, level, m, _ in rig.probe.diagnostics
                   if t > t0 + 0.5 and level == DiagnosticStatus.ERROR]
         assert all(m.startswith('board silent') for m in errors), errors
-        assert len(rig.probe.pressure) > 50 * duration
+        # pressure is published once per report period (newest report), not per report
+        assert len(rig.probe.pressure) > 0.8 * duration / rig.bridge.get_parameter(
+            'report_period').value
         print(f'\nnoise {duration:.0f} s: {relay.corrupted} of {relay.relayed} bytes corrupted, '
               f'{len(applied)} commands applied (all uncorrupted), board dropped '
               f'{rig.sim.rx_errors}, host decoder dropped {values["decode_errors"]}, '

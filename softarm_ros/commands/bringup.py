@@ -8,7 +8,7 @@ import signal
 
 COMMAND = ('bringup',)
 HELP = ("start every node the profile's bringup section names, in one process "
-        '(multi-threaded executor); Ctrl-C vents and stops')
+        '(EventsExecutor by default); Ctrl-C vents and stops')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,10 +19,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='simulated bench (sim_hardware_node)')
     mode.add_argument('--port', metavar='DEV',
                       help='real board on serial port DEV (serial_bridge_node)')
-    parser.add_argument('--executor', choices=('multi-threaded', 'events'),
-                        default='multi-threaded',
-                        help='multi-threaded (default) or the single-threaded EventsExecutor, '
-                             'whose timers hold their rate far better (docs/benchmarks.md)')
+    parser.add_argument('--executor', choices=('events', 'multi-threaded'), default='events',
+                        help="events (default): rclpy's EventsExecutor, which holds the nodes' "
+                             'rates; multi-threaded: rclpy.executors.MultiThreadedExecutor, '
+                             'which on this stack starved the serial link (write timeouts, '
+                             'host-watchdog vents, 2-12 of 30 readings/s; docs/benchmarks.md)')
     parser.add_argument('--time-scale', type=float, default=None, metavar='X',
                         help='with --sim: simulated seconds per wall second (default: profile)')
 

@@ -106,12 +106,21 @@ def plan(profile: Mapping[str, Any], mode: str = 'profile', port: str | None = N
 
 
 class Bringup:
-    """Every node of a plan in one context, spun by one executor (multi-threaded by default)."""
+    """Every node of a plan in one context, spun by one executor.
+
+    ``executor``: ``'events'`` (default; rclpy's EventsExecutor, one thread) or
+    ``'multi-threaded'`` (``MultiThreadedExecutor`` with ``threads`` workers). The issue asked
+    for a multi-threaded executor; measured on this stack (docs/benchmarks.md, "Node suite"),
+    rclpy's spent so long per wake-up (ros2/rclpy#1223, #1452) that with ``--port`` the
+    bridge's writes hit their 0.1 s timeout, the link reconnected and reset the board, and the
+    pressure loop got 2-12 of its 30 readings per second; the EventsExecutor held 30/s with no
+    link error. The multi-threaded one stays available.
+    """
 
     def __init__(self, profile: Mapping[str, Any], mode: str = 'profile',
                  port: str | None = None, extra: Mapping[str, Mapping[str, Any]] | None = None,
                  args: list[str] | None = None, threads: int = 4,
-                 executor: str = 'multi-threaded') -> None:
+                 executor: str = 'events') -> None:
         ensure_network_env()
         import rclpy
         from rclpy.context import Context

@@ -128,19 +128,19 @@ def run_arm_stack(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
 
 
 TRUTH_PERIOD = 1.0 / 30.0  # s, how often the board demo updates the arm's true shape
-# The board reports at 100 Hz (one pressure-loop step per report); its reports are PWM-period
-# means (firmware 1.1), so the pressure loop takes the simulation's gains and no filter.
-BOARD_REPORT_PERIOD = 0.01  # s
 
 
 def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float = 2e-3,
-                           seed: int = 0, log=print, relay=None) -> StackDemoResult:
+                           seed: int = 0, log=print, relay=None,
+                           executor: str = 'events') -> StackDemoResult:
     """The same goals through the hardware link: ``serial_bridge_node`` talks to the simulated
     Arduino (issue 7) on a real pseudo-terminal, in real time.
 
     The board's plant gives the true chamber pressures; :class:`ArmMechanics` turns them into
     the arm's true tip (what a motion-capture system would see), updated every
     ``TRUTH_PERIOD`` s. Times are wall seconds here (there is no simulated clock on the link).
+    Board, bridge and controllers run with the profile's own settings, exactly as
+    ``softarm bringup PROFILE --port`` starts them (``executor`` as its ``--executor``).
 
     ``relay``: optional object between bridge and board (e.g. a test's byte-corrupting pty
     relay) with ``start(board_link) -> host_link`` and ``stop()``. The result's ``link`` holds
@@ -164,20 +164,13 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
                              sim.time_constant)
     with tempfile.TemporaryDirectory(prefix='softarm_demo_') as tmp:
         link = f'{tmp}/ttySOFTARM'
-        board_profile = dict(profile)
-        board_profile['hardware'] = {**profile['hardware'],
-                                     'report_period': BOARD_REPORT_PERIOD}
-        board = from_profile(board_profile, link=link, seed=seed).start()
+        board = from_profile(profile, link=link, seed=seed).start()
         stack = None
         link_stats: dict = {}
         try:
             if relay is not None:
                 link = relay.start(link)
-            # The bridge configures the board's report period from its parameter; the
-            # pressure loop runs once per report; the EventsExecutor holds real-time rates.
-            extra = {'serial_bridge_node': {'report_period': BOARD_REPORT_PERIOD},
-                     'pressure_controller_node': {'sensor_rate': 1.0 / BOARD_REPORT_PERIOD}}
-            stack = Bringup(profile, mode='port', port=link, extra=extra, executor='events')
+            stack = Bringup(profile, mode='port', port=link, executor=executor)
             watch = _Watch()
             operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)
             operator.create_subscription(PoseStamped, 'tip_pose', watch.on_tip, COMMAND_QOS)

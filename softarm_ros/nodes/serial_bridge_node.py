@@ -6,6 +6,10 @@ Topics and services (relative to the namespace, default ``/softarm``):
   read-only ``max_duty`` (NaN -> 0, the venting state) and forwarded to the board;
 * ``pressure`` (std_msgs/Float64MultiArray, out): measured gauge pressure per chamber [Pa];
 * ``joint_states`` (sensor_msgs/JointState, out): encoder angles [rad] (``joint_names``);
+  both published every ``report_period`` from the newest board report. The board also answers
+  every host frame with a report; forwarding each one would make an event-driven controller
+  ping-pong with the link at its round-trip rate (150–300 Hz) while it integrates with the
+  ``1 / report_period`` step it was configured for;
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): link state, CRC errors, sequence gaps,
   round-trip time, board faults; ERROR while the link is down or silent;
 * ``vent`` (std_srvs/Trigger): every valve to the venting state now.
@@ -90,6 +94,9 @@ class SerialBridgeNode(LifecycleNode):
         self._command_sub = self.create_subscription(
             Float64MultiArray, 'valve_command', self._on_command, COMMAND_QOS)
         self._timer = self.create_timer(HOUSEKEEPING_PERIOD, self._housekeeping)
+        self._fresh_report: p.SensorReport | None = None  # newest report not yet published
+        self._publish_timer = self.create_timer(self.get_parameter('report_period').value,
+                                                self._publish_latest)
 
     # --- parameters ----------------------------------------------------------------------------
 
@@ -131,7 +138,8 @@ class SerialBridgeNode(LifecycleNode):
                 floating=PROTOCOL_PWM_RANGE)
         declare('watchdog', hw.watchdog, 'board vents after this long without a frame [s]',
                 read_only=True, floating=PROTOCOL_WATCHDOG_RANGE)
-        declare('report_period', hw.report_period, 'board report period when idle [s]',
+        declare('report_period', hw.report_period, 'board report period when idle, and the '
+                'period pressure and joint_states are published at [s]',
                 read_only=True, floating=PROTOCOL_REPORT_RANGE)
         declare('heartbeat_period', 0.05, 'heartbeat when no command was sent for this long [s]',
                 floating=(0.005, 2.0))
@@ -315,8 +323,8 @@ class SerialBridgeNode(LifecycleNode):
     def _on_board_message(self, message, t: float) -> None:
         if isinstance(message, p.SensorReport):
             self._last_report = message
-            if self._active:
-                self._publish_report(message)
+            with self._lock:
+                self._fresh_report = message
         elif isinstance(message, p.Hello):
             self._hello = message
             if self._active:  # the board rebooted: configure it again
@@ -340,6 +348,13 @@ class SerialBridgeNode(LifecycleNode):
                                       f'{message.channel} value {message.value}',
                                       throttle_duration_sec=1.0)
             self._diag_dirty = True
+
+    def _publish_latest(self) -> None:
+        """Every ``report_period``: publish the newest report, if one came since the last."""
+        with self._lock:
+            report, self._fresh_report = self._fresh_report, None
+        if report is not None and self._active:
+            self._publish_report(report)
 
     def _publish_report(self, report: p.SensorReport) -> None:
         stamp = self.get_clock().now().to_msg()
