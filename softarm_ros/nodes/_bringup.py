@@ -20,8 +20,9 @@ bench/bridge vents its valves again on destroy).
 from __future__ import annotations
 
 import importlib
+import threading
 import time
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from softarm_ros.nodes._common import DEFAULT_NAMESPACE, ensure_network_env, stop_executor
 from softarm_ros.profile import ProfileError, section
@@ -161,6 +162,27 @@ class Bringup:
         end = time.monotonic() + duration
         while time.monotonic() < end:
             self.spin_once(min(0.05, max(0.0, end - time.monotonic())))
+
+    def spin_in_thread(self) -> Callable[[], None]:
+        """Spin in a daemon thread (for callers that drive the stack from this one).
+
+        Returns ``stop()``, which ends the spinning and joins the thread (up to 10 s); call it
+        before :meth:`shutdown`.
+        """
+        done = threading.Event()
+
+        def spin() -> None:
+            while not done.is_set():
+                self.spin_once(0.05)
+
+        thread = threading.Thread(target=spin, daemon=True)
+        thread.start()
+
+        def stop() -> None:
+            done.set()
+            thread.join(timeout=10.0)
+
+        return stop
 
     def shutdown(self) -> None:
         """Vent, let the hardware hear it, destroy the nodes, shut the context down.
