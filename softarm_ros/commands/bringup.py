@@ -23,7 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="events (default): rclpy's EventsExecutor, which holds the nodes' "
                              'rates; multi-threaded: rclpy.executors.MultiThreadedExecutor, '
                              'which on this stack starved the serial link (write timeouts, '
-                             'host-watchdog vents, 2-12 of 30 readings/s; docs/benchmarks.md)')
+                             'host-watchdog vents, as few as 2 of 30 readings/s; '
+                             'docs/benchmarks.md)')
     parser.add_argument('--time-scale', type=float, default=None, metavar='X',
                         help='with --sim: simulated seconds per wall second (default: profile)')
 

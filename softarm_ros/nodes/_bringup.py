@@ -114,7 +114,7 @@ class Bringup:
     for a multi-threaded executor; measured on this stack (docs/benchmarks.md, "Node suite"),
     rclpy's spent so long per wake-up (ros2/rclpy#1223, #1452) that with ``--port`` the
     bridge's writes hit their 0.1 s timeout, the link reconnected and reset the board, and the
-    pressure loop got 2-12 of its 30 readings per second; the EventsExecutor held 30/s with no
+    pressure loop got as few as 2 of its 30 readings per second; the EventsExecutor held 30/s, no
     link error. The multi-threaded one stays available.
     """
 
