@@ -137,7 +137,6 @@ class SimArduino:
         self._t0 = self._plant_t0 = time.monotonic()
         self._config = hw.config_message()
         self._effective = np.zeros(hw.valves)
-        self._pressures = np.zeros(hw.sensors)
         self._pressure_integral = np.zeros(hw.valves)  # Pa s of the true chamber pressures
         self._boot(RESET_POWER_ON)
 
@@ -215,12 +214,6 @@ class SimArduino:
         """
         with self._lock:
             return self.plant.time, self._pressure_integral.copy()
-
-    @property
-    def samples(self) -> np.ndarray:
-        """The latest single ADC sample of each chamber [Pa] (what over-pressure acts on)."""
-        with self._lock:
-            return self._pressures.copy()
 
     @property
     def rx_errors(self) -> int:
@@ -413,7 +406,6 @@ class SimArduino:
                     s.overpressure &= ~bit
                     changed = True
                     self._event('overpressure_cleared', chamber=i)
-        self._pressures = samples[-1].astype(float)
         if changed:
             self._apply(now)
 
