@@ -40,11 +40,10 @@ STIFFNESS, LOAD = 1.15, 1.2
 OPEN_HOLD = 1.5  # s per goal open loop (the demo's goals settle in under 1 s)
 CLOSED_HOLD = 6.0  # s per goal closed loop
 REACHED = 0.5e-3  # m, closed-loop target
-# Goals of the seven the closed loop reaches within 0.5 mm, at least (measured, docs/models.md
-# "Closed-loop tip control"): seven in three runs of seven, six in the other four -- one of the
-# far goals, which need corrections of 19-52 mm (more than their misses), ended at the 62 kPa
-# bound on the other bending branch of segment 2, 4-8 mm off (still better than open loop).
-# The bound leaves room for two such goals; the known defect is stated, not hidden.
+# Goals of the seven the closed loop reaches within 0.5 mm in their 6 s, at least: the five
+# near ones settle in about 2 s; the two far ones, (139, 24) and (129, 35) mm, take 4-6 s or
+# end at ~0.5 mm (the model's tip hardly moves with one combination of pressures there, so the
+# damped correction steps are short): docs/models.md "Closed-loop tip control".
 REACHED_AT_LEAST = 5
 HOLD_GOAL = 2  # the goal held while the tracker falls silent and the outlier comes
 STARTUP_TIMEOUT = 60.0  # s
@@ -102,10 +101,10 @@ def _settled(errors, bound):
     return None
 
 
-# Known defect, issue 16 not resolved: the loop is underdamped, a far goal can end on the other
-# bending branch at the pressure bound, and on a loaded machine (a second suite beside it) the
-# loop diverged to 20-67 mm in one run. The test runs and reports; it is not yet a gate.
-@pytest.mark.xfail(strict=False, reason='issue 16: the closed loop is not yet reliable '
+# Issue 16 not resolved: the far goals miss the 3 s target, and in real time the loop's run
+# depends on the machine (a second suite beside it slows the solver's answers). The test runs
+# and reports; it is not yet a gate.
+@pytest.mark.xfail(strict=False, reason='issue 16: the far goals settle in 4-6 s, not 3 s '
                    '(docs/models.md, "Closed-loop tip control")')
 @pytest.mark.timeout(300)
 def test_closed_loop_reaches_goals_the_open_loop_misses(tmp_path):

@@ -125,41 +125,96 @@ def test_bad_input_raises():
 def _feedback(**kwargs):
     from softarm_ros.control.tip_correction import CorrectedGoal
 
-    defaults = {'resolve_step': 1e-4, 'resolve_period': 0.05, 'timeout': 0.5, 'settle': 0.0}
-    return CorrectedGoal(2, TipCorrectionParams(gain=2.0, max_correction=0.05),
+    defaults = {'resolve_step': 1e-4, 'resolve_period': 0.05, 'timeout': 0.5,
+                'settle_distance': 2e-3, 'delay': 0.0, 'time_constant': 0.2}
+    return CorrectedGoal(2, TipCorrectionParams(gain=2.0, fine_gain=2.0,
+                                                max_correction=0.05),
                          **{**defaults, **kwargs})
 
 
-def test_no_goal_no_correction_and_a_new_goal_starts_from_the_last_correction():
-    fb = _feedback()
+def test_no_goal_no_correction_and_re_solves_at_most_every_50_ms():
+    """
+    Measured 2 mm short in x at rest: the correction grows toward +x, posted at <= 20 Hz.
+
+    An actuator lag of 1 ms: each posted correction is predicted done at once, so no move is
+    pending and the law is the bare integral.
+    """
+    fb = _feedback(time_constant=1e-3)
     assert fb.measure([0.1, 0.0], 0.0, 0.0) is None  # no goal in force: nothing to correct
-    fb.accepted([0.1, 0.0], [0.1, 0.0])
+    fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=-10.0)  # long since: at rest
     targets = [fb.measure([0.098, 0.0], k / 60.0, k / 60.0) for k in range(61)]
     posted = [t for t in targets if t is not None]
-    # Measured 2 mm short in x: the correction grows toward +x, re-solves at most every 50 ms.
     assert 15 <= len(posted) <= 21
     assert all(b[0] > a[0] for a, b in zip(posted, posted[1:], strict=False))
+    # Truth: the integral of gain * error, 2/s * 2 mm over 1 s, the first sample opening it.
     np.testing.assert_allclose(fb.correction, [2.0 * 1.0 * 0.002, 0.0], atol=1e-4)
-    np.testing.assert_allclose(fb.target_for([0.12, 0.01]), [0.12 + fb.correction[0], 0.01])
 
 
-def test_settle_ignores_the_move_to_a_new_goal():
-    fb = _feedback(settle=0.5)
-    fb.accepted([0.1, 0.0], [0.1, 0.0])
-    for k in range(30):  # 0.5 s of a tip on its way, from 20 mm off to 1 mm off
-        assert fb.measure([0.08 + 0.019 * k / 29, 0.0], k / 60.0, k / 60.0) is None
+def test_the_move_to_a_new_goal_is_not_integrated_then_the_gate_stays_open():
+    """
+    The gate: nothing is integrated until the predicted move still to come is within 2 mm.
+
+    Truth: the first-order lag of the predicted model tip, 20 mm away with T = 0.2 s, is within
+    2 mm after T ln 10 = 0.46 s; a correction's own later steps do not close the gate again.
+    """
+    fb = _feedback()
+    assert fb.measure([0.08, 0.0], 0.0, 0.0) is None  # the arm, seen 20 mm away, no goal yet
+    fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=0.0)
+    closed = []
+    for k in range(1, 60):
+        t = k / 60.0
+        tip = 0.1 - 0.02 * np.exp(-t / 0.2) - 0.002  # the lag, and 2 mm of model error
+        fb.measure([tip, 0.0], t, t)
+        closed.append(fb.settling)
+    opened = closed.index(False) / 60.0 + 1 / 60.0
+    assert opened == pytest.approx(0.2 * np.log(10.0), abs=2 / 60.0)
+    assert not any(closed[closed.index(False):])
+    # What was integrated is the model error alone (2 mm), not the move: the integrand is
+    # g - m - pending = 2 mm while the arm is on its way.
+    assert 0.0 < fb.correction[0] <= 2.0 * 0.002 * (1.0 - opened) + 1e-4
+
+
+def test_a_new_goal_starts_from_no_correction():
+    fb = _feedback()
+    fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=-10.0)
+    for k in range(60):
+        fb.measure([0.098, 0.0], k / 60.0, k / 60.0)
+    assert fb.correction[0] > 0.001
+    fb.commanded([0.12, 0.01], [0.12, 0.01], [0.12, 0.01], wall=1.0)
     np.testing.assert_array_equal(fb.correction, [0.0, 0.0])
-    assert fb.measure([0.099, 0.0], 0.6, 0.6) is not None  # then it integrates
-    assert fb.correction[0] > 0
+    assert fb.settling
 
 
 def test_back_calculation_keeps_the_correction_to_what_the_model_reaches():
     fb = _feedback()
-    fb.accepted([0.1, 0.0], [0.1, 0.0])
+    fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=0.0)
     fb.achieved([0.103, 0.001])  # the nearest solution of a target out of reach
     np.testing.assert_allclose(fb.correction, [0.003, 0.001], atol=1e-12)
     fb.achieved([0.2, 0.0])  # never more than max_correction
     assert np.linalg.norm(fb.correction) == pytest.approx(0.05)
+
+
+def test_a_gap_is_not_integrated_as_one_step():
+    """After a 1 s silence one measurement integrates at most MAX_STEP_TIME of error."""
+    from softarm_ros.control.tip_correction import MAX_STEP_TIME
+
+    corrector = TipCorrector(2, TipCorrectionParams(gain=10.0, fine_gain=10.0))
+    corrector.update([0.1, 0.0], [0.1, 0.0], 0.0)
+    corrector.update([0.1, 0.0], [0.099, 0.0], 1.0)
+    assert corrector.correction[0] == pytest.approx(10.0 * MAX_STEP_TIME * 0.001)
+
+
+def test_the_gain_falls_to_fine_gain_near_the_goal():
+    """Truth: the step is (fine_gain + (gain - fine_gain) min(1, |e|/fine_band)) dt e."""
+    params = TipCorrectionParams(gain=10.0, fine_gain=2.0, fine_band=1e-3)
+    small, large = TipCorrector(2, params), TipCorrector(2, params)
+    for corrector, error in ((small, 1e-5), (large, 5e-3)):
+        corrector.update([0.1, 0.0], [0.1 - error, 0.0], 0.0)
+        for k in range(1, 200):  # the smoothed error settles on the constant error
+            corrector.correction[:] = 0.0
+            corrector.update([0.1, 0.0], [0.1 - error, 0.0], k * 0.01)
+    assert small.correction[0] == pytest.approx(0.01 * 1e-5 * (2.0 + 8.0 * 0.01), rel=1e-3)
+    assert large.correction[0] == pytest.approx(0.01 * 5e-3 * 10.0, rel=1e-6)
 
 
 def test_stale_after_the_timeout_in_wall_time():
@@ -167,3 +222,12 @@ def test_stale_after_the_timeout_in_wall_time():
     assert fb.stale(0.0)  # nothing yet
     fb.measure([0.1, 0.0], 10.0, 100.0)
     assert not fb.stale(100.4) and fb.stale(100.6)
+
+
+def test_bad_settings_raise():
+    with pytest.raises(ValueError):
+        _feedback(time_constant=0.0)
+    with pytest.raises(ValueError):
+        _feedback(delay=-1.0)
+    with pytest.raises(ValueError):
+        TipCorrectionParams(fine_gain=0.0)

@@ -10,12 +10,23 @@ staleness).
 
 Law (per accepted measurement ``m`` at time ``t``, goal ``g``)::
 
-    c <- clip_norm(c + gain * dt * (g - m), max_correction)
+    c <- clip_norm(c + gain * dt * (g - m - pending), max_correction)
 
-with ``dt`` the time since the previous accepted measurement, capped at ``stale_after``. For a
-static model error ``b`` (measured = commanded + b) the commanded target ``g + c`` converges
-to ``g - b`` with time constant ``1 / gain``.
+with ``dt`` the time since the previous accepted measurement, capped at :data:`MAX_STEP_TIME`, and
+``pending = y_cmd - y_pred``: the tip move the *model* says is still to come -- ``y_cmd`` the
+model's tip with the setpoint in force, ``y_pred`` the model's tip through the actuators' lag
+(a first-order lag, :class:`CorrectedGoal`) when ``m`` was captured. Without ``pending`` the
+integrator would take the actuators' own lag for a model error and overshoot (a loop with a lag
+and an integral gain high enough to settle in seconds rings); with it only the error that stays
+once the actuators are there is integrated: a Smith predictor. At rest (``pending`` = 0) the
+law is the plain task-space integral of the tip error, so a constant model error (stiffness,
+dead load, base offset) is removed exactly, whatever the lag model's error. For a robot the
+model gets right up to a gain ``s`` (true move = ``s`` x model move) the error decays like
+``exp(-s * gain * t)`` once the arm has arrived.
 
+* **Settling gate**: after a new goal, nothing is integrated until ``|pending|`` has come
+  within ``settle_distance``: the lag model is right for small moves, not for a flow-limited
+  fill. The gate then stays open for the goal: the correction's own steps are small.
 * **Anti-windup**: when the caller reports that the last corrected target could not be met
   (``saturated=True``: the IK hit the pressure limits or refused the target), ``c`` is only
   allowed to shrink (conditional integration), and ``|c|`` is always bounded by
@@ -35,24 +46,37 @@ import math
 
 import numpy as np
 
+MAX_STEP_TIME = 0.05  # s: the longest dt one measurement integrates (3 samples at 60 Hz)
+# m: a solved correction whose model tip misses its target by more than this is taken back to
+# what it reached (achieved()): a bound, the trust region, or the damped step falling short
+# where the model's tip hardly moves (left, the integral winds up along that direction).
+BACK_CALCULATE = 1e-5
+ERROR_SMOOTHING = 0.1  # s: time constant of the error whose size schedules the gain
+
 
 @dataclass(frozen=True)
 class TipCorrectionParams:
     """
-    gain [1/s]; max_correction [m].
+    The corrector's settings.
+
+    gain [1/s]: integral gain for an error of ``fine_band`` [m] or more; fine_gain [1/s]: the
+    gain as the error goes to zero (linear between); max_correction [m].
 
     stale_after [s]; outlier_distance [m]; reseat_after: consecutive mutually consistent outliers
     taken as a real jump.
     """
 
-    gain: float = 2.0
+    gain: float = 10.0
+    fine_gain: float = 4.0
+    fine_band: float = 5e-4
     max_correction: float = 0.01
     stale_after: float = 0.5
     outlier_distance: float = 0.005
     reseat_after: int = 5
 
     def __post_init__(self) -> None:
-        for name in ('gain', 'max_correction', 'stale_after', 'outlier_distance'):
+        for name in ('gain', 'fine_gain', 'fine_band', 'max_correction', 'stale_after',
+                     'outlier_distance'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
@@ -72,7 +96,13 @@ class TipCorrector:
         self.last_accepted: np.ndarray | None = None
         self.last_time: float | None = None
         self.rejected = 0  # outliers rejected, in total
-        self._pending: list[np.ndarray] = []  # consecutive rejections, for a re-seat
+        self._rejections: list[np.ndarray] = []  # consecutive rejections, for a re-seat
+        self._smoothed = np.zeros(dimensions)  # [m] the integrated error, low-passed
+
+    def reset(self) -> None:
+        """Forget the correction (a new goal): zero, and the gain back to ``fine_gain``."""
+        self.correction = np.zeros(self.dimensions)
+        self._smoothed = np.zeros(self.dimensions)
 
     def target(self, goal) -> np.ndarray:
         """Return the target to hand to the IK for ``goal`` [m]: goal + correction."""
@@ -82,32 +112,43 @@ class TipCorrector:
         """Return True when no measurement was accepted within ``stale_after`` s of ``now`` [s]."""
         return self.last_time is None or now - self.last_time > self.params.stale_after
 
-    def update(self, goal, measured, now: float, saturated: bool = False) -> bool:
+    def update(self, goal, measured, now: float, saturated: bool = False, pending=None,
+               integrate: bool = True) -> bool:
         """
         Take one tip measurement [m] at time ``now`` [s]; True if it was accepted.
 
-        saturated: the last corrected target could not be met by the IK (anti-windup).
+        saturated: the last corrected target could not be met by the IK (anti-windup);
+        pending: the model's tip move still to come [m] (see the module doc; ``None``: none);
+        integrate: False to take the measurement as the new reference only (the gate).
         """
         g = self._vector(goal, 'goal')
         m = self._vector(measured, 'measured')
         p = self.params
         if self.last_accepted is not None and \
                 float(np.linalg.norm(m - self.last_accepted)) > p.outlier_distance:
-            if self._pending and float(np.linalg.norm(m - self._pending[-1])) > \
+            if self._rejections and float(np.linalg.norm(m - self._rejections[-1])) > \
                     p.outlier_distance:
-                self._pending = []
-            self._pending.append(m)
-            if len(self._pending) < p.reseat_after:
+                self._rejections = []
+            self._rejections.append(m)
+            if len(self._rejections) < p.reseat_after:
                 self.rejected += 1
                 return False
             # A consistent jump: the new reference, no integration across it.
-            self._pending = []
+            self._rejections = []
             self.last_accepted, self.last_time = m, float(now)
             return True
-        self._pending = []
-        if self.last_time is not None:
-            dt = min(max(float(now) - self.last_time, 0.0), p.stale_after)
-            step = p.gain * dt * (g - m)
+        self._rejections = []
+        if self.last_time is not None and integrate:
+            # A gap (dropouts, a silent tracker) is not integrated as one long step: the error
+            # seen now has not lasted through it, and one step of gain * gap would jump.
+            dt = min(max(float(now) - self.last_time, 0.0), p.stale_after, MAX_STEP_TIME)
+            error = g - m if pending is None else g - m - self._vector(pending, 'pending')
+            # Gain scheduled on the error's size: ``gain`` for a miss, ``fine_gain`` near the
+            # goal, where the full gain would integrate the tracker's noise into a wander of
+            # the tip (0.3 mm noise at 60 Hz: ~0.1 mm rms per axis at 10/s, ~0.05 at 2/s).
+            self._smoothed += dt / (ERROR_SMOOTHING + dt) * (error - self._smoothed)
+            share = min(1.0, float(np.linalg.norm(self._smoothed)) / p.fine_band)
+            step = (p.fine_gain + (p.gain - p.fine_gain) * share) * dt * error
             new = self.correction + step
             if saturated and float(np.linalg.norm(new)) > float(np.linalg.norm(self.correction)):
                 new = self.correction  # conditional integration: do not wind up
@@ -129,50 +170,87 @@ class CorrectedGoal:
     """
     The target to solve for the goal in force, from tip measurements (the closed loop's glue).
 
-    ROS-free bookkeeping around a :class:`TipCorrector` for a node: :meth:`target_for` gives the
-    corrected target of a new goal; :meth:`accepted` records the goal the arm now drives to (and
-    whether its target was met: anti-windup); :meth:`measure` takes a measurement and returns a
-    new target to solve when the correction moved it by ``resolve_step`` [m] or more, at most
-    once per ``resolve_period`` [s of measurement time] (bounded solver work); :meth:`stale`
-    says the tracker fell silent for ``timeout`` wall seconds (the correction is then held).
+    ROS-free bookkeeping around a :class:`TipCorrector` for a node: a new goal is solved as it
+    is (its correction starts from zero); :meth:`commanded` records each published solution
+    (the goal in force and where the model puts the tip with it); :meth:`measure` takes a tip
+    measurement and returns a new target to solve when the correction moved it by
+    ``resolve_step`` [m] or more, at most once per ``resolve_period`` [s of measurement time]
+    (bounded solver work); :meth:`stale` says the tracker fell silent for ``timeout`` s (the
+    correction is then held).
+
+    The pending move (module doc) is predicted, not measured: the model's tip follows the
+    commanded one through a first-order lag of ``time_constant`` [s] (the pressure loop and the
+    elastomer together), and a measurement is compared with the prediction ``delay`` [s] before
+    it arrived (the tracker's latency). Measured pressures were tried and rejected: through the
+    Jacobian, their noise and PWM ripple amount to 0.3--1 mm of tip, with a bias, on the demo
+    arm (docs/models.md "Closed-loop tip control"). ``settle_distance`` [m]: the gate. Times
+    ``wall`` are the receiver's clock [s].
     """
 
     def __init__(self, dimensions: int, params: TipCorrectionParams | None = None,
                  resolve_step: float = 1e-4, resolve_period: float = 0.05,
-                 timeout: float = 0.5, settle: float = 0.0) -> None:
+                 timeout: float = 0.5, settle_distance: float = 2e-3,
+                 delay: float = 0.03, time_constant: float = 0.25) -> None:
+        for name, value in (('resolve_step', resolve_step), ('timeout', timeout),
+                            ('settle_distance', settle_distance),
+                            ('time_constant', time_constant)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
+        for name, value in (('resolve_period', resolve_period), ('delay', delay)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
         self.corrector = TipCorrector(dimensions, params)
-        self.settle = float(settle)
-        self._new_goal = False  # a goal came: its transient starts with the next measurement
-        self._hold_until = -math.inf  # measurement time before which nothing is integrated
+        self.dimensions = dimensions
         self.resolve_step = float(resolve_step)
         self.resolve_period = float(resolve_period)
         self.timeout = float(timeout)
+        self.settle_distance = float(settle_distance)
+        self.delay = float(delay)
+        self.time_constant = float(time_constant)
         self.goal: np.ndarray | None = None
         self.saturated = False
         self.measurements = 0
-        self.last_wall: float | None = None  # wall time [s] of the last measurement
+        self.settling = False  # the gate is closed: a new goal's move is on its way
+        self.pending = np.zeros(dimensions)  # [m] at the last measurement
+        self.last_wall: float | None = None  # receiver time [s] of the last measurement
         self._posted: np.ndarray | None = None
         self._posted_at = -math.inf
+        self._commanded: np.ndarray | None = None  # model tip [m] of the setpoint in force
+        self._predicted: np.ndarray | None = None  # model tip [m] through the actuator lag
+        self._predicted_wall: float | None = None  # receiver time [s] of _predicted
+        self._seen: np.ndarray | None = None  # the tip measured before the first goal [m]
 
     @property
     def correction(self) -> np.ndarray:
         """Return the correction [m] added to goals."""
         return self.corrector.correction
 
-    def target_for(self, goal) -> np.ndarray:
-        """Return the target [m] to solve for a new ``goal``: goal + correction."""
-        return self.corrector.target(goal)
+    def commanded(self, goal, target, tip, wall: float) -> None:
+        """
+        Record a published solution: ``goal`` in force, solved at ``target`` [m], at ``wall`` [s].
 
-    def accepted(self, goal, target) -> None:
-        """Record that ``goal`` is now in force, its setpoint solved at ``target``."""
-        self.goal = self.corrector._vector(goal, 'goal')
-        self._posted = self.corrector._vector(target, 'target')
+        tip: where the model puts the tip with the new setpoint [m] (``target`` when it was met).
+        """
+        self._advance(float(wall))
+        goal = self.corrector._vector(goal, 'goal')
+        if self.goal is None or not np.array_equal(goal, self.goal):
+            # A new goal: its move is not a model error (the gate), and the last goal's
+            # correction is not this one's -- carried over, it put the demo's far goals at a
+            # fold of the model's reachable set (docs/models.md "Closed-loop tip control").
+            self.settling = True
+            self.reset()
+        self.goal = goal
         self.saturated = False
-        self._new_goal = True
+        self._posted = self.corrector._vector(target, 'target')
+        tip = self.corrector._vector(tip, 'tip')
+        if self._predicted is None:  # the first command: the arm starts where it was seen
+            self._predicted = tip.copy() if self._seen is None else self._seen.copy()
+            self._predicted_wall = float(wall)
+        self._commanded = tip
 
     def reset(self) -> None:
-        """Forget the correction (a new goal it would put out of reach)."""
-        self.corrector.correction = np.zeros(self.corrector.dimensions)
+        """Forget the correction."""
+        self.corrector.reset()
 
     def achieved(self, tip) -> None:
         """
@@ -198,21 +276,25 @@ class CorrectedGoal:
         """
         Take a tip measurement [m] captured at ``stamp`` [s], received at ``wall`` [s].
 
-        Returns the new target to solve, or ``None`` (no goal yet, an outlier, or no re-solve
-        due).
+        Returns the new target to solve, or ``None`` (no goal yet, an outlier, the gate
+        closed, or no re-solve due).
         """
         self.measurements += 1
         self.last_wall = float(wall)
-        if self.goal is None:
+        if self.goal is None or self._commanded is None:
+            self._seen = self.corrector._vector(point, 'measured')  # where the first move starts
             return None
-        if self._new_goal:
-            self._new_goal, self._hold_until = False, float(stamp) + self.settle
-        if float(stamp) < self._hold_until:
-            # The arm is on its way to a new goal: its error is the move, not the model's.
-            self.corrector.last_accepted = self.corrector._vector(point, 'measured')
-            self.corrector.last_time = float(stamp)
+        # The model's tip when the measurement was captured, through the actuator lag.
+        self._advance(float(wall))
+        self.pending = self._commanded - self._predicted_at(float(wall) - self.delay)
+        # Latched open: once the move of a new goal is within settle_distance, the correction's
+        # own steps are left to the predictor (gating them too would cap its rate).
+        self.settling = self.settling and \
+            float(np.linalg.norm(self.pending)) > self.settle_distance
+        if not self.corrector.update(self.goal, point, stamp, saturated=self.saturated,
+                                     pending=self.pending, integrate=not self.settling):
             return None
-        if not self.corrector.update(self.goal, point, stamp, saturated=self.saturated):
+        if self.settling:
             return None
         target = self.corrector.target(self.goal)
         if self._posted is not None and \
@@ -221,8 +303,26 @@ class CorrectedGoal:
         if float(stamp) - self._posted_at < self.resolve_period:
             return None
         self._posted, self._posted_at = target, float(stamp)
+        # The model will put the tip at the target (commanded() says otherwise if it cannot):
+        # predicted from now, so the solve's own time is not integrated as more error.
+        self._commanded = target.copy()
         return target
 
     def stale(self, wall: float) -> bool:
         """Return True when no measurement came within ``timeout`` of ``wall`` [s]."""
         return self.last_wall is None or float(wall) - self.last_wall > self.timeout
+
+    def _advance(self, wall: float) -> None:
+        """Move the predicted model tip on to ``wall`` [s] (first-order actuator lag)."""
+        if self._predicted is not None and self._predicted_wall is not None and \
+                wall > self._predicted_wall:
+            decay = 1.0 - math.exp(-(wall - self._predicted_wall) / self.time_constant)
+            self._predicted = self._predicted + decay * (self._commanded - self._predicted)
+            self._predicted_wall = wall
+
+    def _predicted_at(self, wall: float) -> np.ndarray:
+        """Return the predicted model tip at an earlier ``wall`` [s] (back along the lag)."""
+        back = max(self._predicted_wall - wall, 0.0)
+        # x(t) = c - (c - x(t0)) exp(-(t - t0) / T): going back grows the gap by exp(back / T).
+        return self._commanded - (self._commanded - self._predicted) * \
+            math.exp(back / self.time_constant)

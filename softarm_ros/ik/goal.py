@@ -29,8 +29,15 @@ from softarm_ros.profile import ProfileError, section
 
 #: Damped least squares weight of a closed-loop correction's pressure change (planar arm; see
 #: :func:`~softarm_ros.ik.tip.solve_tip_ik`): a full-range change of a segment's pressure
-#: costs like 2 % of the arm length (3.6 mm) of tip error.
+#: costs like 2 % of the arm length (3.6 mm) of tip error. Where the model's tip hardly moves
+#: with one combination of pressures (near a fold: the demo's goal at (139, 24) mm), an undamped
+#: step swings it across the range and the true arm, whose fold is elsewhere, moves the other
+#: way (0.5 % let that goal's error grow to 2-3 mm in the lockstep loop, sim/tip_loop.py).
 CORRECTION_DAMPING = 0.02
+#: Largest change of a segment's scaled pressure ``p / max_pressure`` in one correction (planar
+#: arm): 5 % (3.1 kPa at 62 kPa), so a correction never jumps across a fold of the reachable
+#: set onto the other bending branch.
+CORRECTION_TRUST_REGION = 0.05
 
 #: Profile section -> robot with a tip-goal model, in order of precedence.
 GOAL_MODELS = {'arm': 'two_segment_arm', 'timoshenko': 'timoshenko_segment',
@@ -173,7 +180,8 @@ class GoalSolver:
         return tuple(_forward_tip(self.arm, np.zeros(3 if isinstance(
             self.arm, TimoshenkoSegment) else 4)))
 
-    def solve(self, target, best_effort: bool = False, local: bool = False) -> GoalOutcome:
+    def solve(self, target, best_effort: bool = False, local: bool = False,
+              fresh: bool = False) -> GoalOutcome:
         """
         Solve for ``target`` (x, y) or (x, y, z) [m].
 
@@ -182,18 +190,23 @@ class GoalSolver:
         at when the target is out of reach (the closed loop's corrected targets: its
         ``result.tip`` says where the model puts the tip, for anti-windup). ``local``: a small
         move from the last solution (a correction), solved from the warm start alone with
-        damped least squares (planar arm; :data:`CORRECTION_DAMPING`), so the pressures follow
-        the target smoothly.
+        damped least squares within a trust region (planar arm; :data:`CORRECTION_DAMPING`,
+        :data:`CORRECTION_TRUST_REGION`), so the pressures follow the target smoothly.
+        ``fresh``: ignore the warm start (a closed loop's new goal: its solution branch then
+        does not depend on where the last goal's correction left the arm).
         """
         target = tuple(target)[:self.dimensions]
-        common = {'max_pressure': self.max_pressure, 'warm_start': self.warm_start,
+        common = {'max_pressure': self.max_pressure,
+                  'warm_start': None if fresh else self.warm_start,
                   'tolerance': self.ik_tolerance, 'deadline': self.deadline}
         if isinstance(self.arm, PlanarArm):
             # A corrected target is a small move: stay on the current solution branch.
             local = local and self.warm_start is not None
             result = solve_tip_ik(self.arm, target, tip_force=self.tip_force,
                                   cold_starts=not local,
-                                  damping=CORRECTION_DAMPING if local else 0.0, **common)
+                                  damping=CORRECTION_DAMPING if local else 0.0,
+                                  trust_region=CORRECTION_TRUST_REGION if local else None,
+                                  **common)
         elif isinstance(self.arm, TimoshenkoSegment):
             result = solve_segment_ik(self.arm, target, **common)
         else:

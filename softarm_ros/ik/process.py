@@ -66,11 +66,12 @@ def _serve(conn, arm, settings: SolverSettings) -> None:
             return
         if request is None:
             return
-        _, target, new, best_effort, local = request
+        _, target, new, best_effort, local, fresh = request
         solver.tip_force, solver.tolerance = new.tip_force, new.tolerance
         solver.ik_tolerance, solver.deadline = new.ik_tolerance, new.deadline
         try:
-            conn.send(('outcome', solver.solve(target, best_effort=best_effort, local=local)))
+            conn.send(('outcome', solver.solve(target, best_effort=best_effort, local=local,
+                                               fresh=fresh)))
         except Exception as exc:  # noqa: BLE001 - reported to the parent, the child lives on
             conn.send(('error', repr(exc)))
 
@@ -107,18 +108,19 @@ class SolverProcess:
             raise SolverDied(f'the solver process did not start within {START_TIMEOUT:.0f} s')
         _, self.priority_refused = parent.recv()
 
-    def solve(self, target, best_effort: bool = False, local: bool = False) -> GoalOutcome:
+    def solve(self, target, best_effort: bool = False, local: bool = False,
+              fresh: bool = False) -> GoalOutcome:
         """
         Return the outcome for ``target`` (x, y) or (x, y, z) [m].
 
-        ``best_effort``, ``local``: see :meth:`GoalSolver.solve
+        ``best_effort``, ``local``, ``fresh``: see :meth:`GoalSolver.solve
         <softarm_ros.ik.goal.GoalSolver.solve>`.
         Raises :class:`SolverDied` (after restarting the child) or ``RuntimeError`` (the solver
         raised) instead of hanging.
         """
         settings = self.settings
         self._conn.send(('solve', tuple(float(v) for v in target), settings, bool(best_effort),
-                         bool(local)))
+                         bool(local), bool(fresh)))
         wait = (settings.deadline or 600.0) + GRACE
         if not self._conn.poll(wait):
             self._restart()

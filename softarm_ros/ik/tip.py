@@ -169,7 +169,8 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
                  tolerance: float = DEFAULT_TOLERANCE,
                  heading_tolerance: float = DEFAULT_HEADING_TOLERANCE,
                  max_evaluations: int = 200, deadline: float | None = None,
-                 cold_starts: bool = True, damping: float = 0.0) -> IkResult:
+                 cold_starts: bool = True, damping: float = 0.0,
+                 trust_region: float | None = None) -> IkResult:
     """
     Signed pressures [Pa] that put the arm's tip at ``target``.
 
@@ -192,6 +193,10 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
     squares: one unit of ``p / max_pressure`` costs as much as ``damping`` arm lengths of
     error), so near a fold of the reachable set, where the tip Jacobian is nearly singular, a
     small target move cannot throw the pressures across the range; 0 (default) for none.
+    trust_region: with a warm start and ``cold_starts=False``, the largest change of each
+    scaled pressure ``p / max_pressure`` from it (the closed loop's corrections: a step never
+    crosses a fold onto the other bending branch; a target beyond is answered with the best
+    pressures within the region, ``success=False``); ``None`` (default) for the whole range.
 
     Never raises for a well-formed request: an unreachable target, or one not reached by the
     deadline, gives ``success=False`` with the best pressures found and the remaining error.
@@ -233,13 +238,19 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
         if not (math.isfinite(damping) and damping > 0):
             raise ValueError(f'damping must be a finite number >= 0, got {damping!r}')
         problem.damping, problem.u_anchor = float(damping), starts[0]
+    low, high = -np.ones(s), np.ones(s)
+    if trust_region is not None and warm_start is not None and not cold_starts:
+        if not (math.isfinite(trust_region) and trust_region > 0):
+            raise ValueError(f'trust_region must be a finite number > 0, got {trust_region!r}')
+        low = np.maximum(low, starts[0] - trust_region)
+        high = np.minimum(high, starts[0] + trust_region)
     best = None
     out_of_time = False
     for u0 in starts:
         if problem.evaluations >= max_evaluations:
             break
         try:
-            fit = least_squares(problem.residual, u0, jac=problem.jacobian, bounds=(-1.0, 1.0),
+            fit = least_squares(problem.residual, u0, jac=problem.jacobian, bounds=(low, high),
                                 method='trf', x_scale=1.0, **_LSQ_TOL,
                                 max_nfev=max(1, max_evaluations - problem.evaluations))
             u = fit.x
@@ -248,7 +259,7 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
         except _OutOfTime:
             out_of_time = True
             u = problem.last_u  # the last point evaluated (in the cache: no new solve)
-        u = np.clip(u, -1.0, 1.0)
+        u = np.clip(u, low, high)
         err, herr, tj = problem.errors(u)
         reached = err <= tolerance and herr <= heading_tolerance and tj.shape.success
         candidate = (err + herr * problem.scale, u, err, herr, tj, reached)

@@ -37,8 +37,7 @@ import threading
 import time
 
 from geometry_msgs.msg import PointStamped
-import numpy as np
-from softarm_ros.control.tip_correction import CorrectedGoal, TipCorrectionParams
+from softarm_ros.control.tip_correction import BACK_CALCULATE, CorrectedGoal, TipCorrectionParams
 from softarm_ros.ik.goal import validate_goal
 from softarm_ros.ik.process import SOLVER_NICE, SolverDied, SolverProcess, SolverSettings
 from softarm_ros.nodes.base import BASE_FRAME, SoftarmNode
@@ -61,7 +60,6 @@ DEFAULT_DEADLINE = 0.1
 REJECT_REPORT_INTERVAL = 0.05  # s: rejected goals faster than this are counted, not each sent
 LOG_THROTTLE = 1.0  # s between repeated warnings of one kind
 TRACKER_CHECK_PERIOD = 0.1  # s between checks that tip_measurement is still coming
-SATURATED = 0.999  # fraction of max_pressure at which a pressure counts as at its bound
 
 
 class _GoalMailbox:
@@ -132,12 +130,22 @@ class IkNode(SoftarmNode):
             Param('closed_loop', False, 'correct goals from tip_measurement while it comes '
                   '(integral action in task space; off by default: not yet reliable, '
                   'docs/models.md "Closed-loop tip control")'),
-            Param('correction_gain', 2.0, 'integral gain of the tip correction [1/s]', 0.01,
-                  50.0, read_only=True),
+            Param('correction_gain', 10.0, 'integral gain of the tip correction for an error '
+                  'of fine_band or more [1/s]', 0.01, 50.0, read_only=True),
+            Param('fine_gain', 4.0, 'integral gain as the error goes to zero (less of the '
+                  "tracker's noise integrated) [1/s]", 0.01, 50.0, read_only=True),
+            Param('fine_band', 5e-4, 'error below which the gain falls toward fine_gain [m]',
+                  1e-5, 0.05, read_only=True),
             Param('max_correction', 0.06, 'largest correction of a goal [m]', 0.0, 0.5,
                   read_only=True),
-            Param('correction_settle', 0.6, 'after a new goal, nothing is integrated for this '
-                  'long (the move itself is not a model error) [s]', 0.0, 10.0, read_only=True),
+            Param('settle_distance', 2e-3, 'nothing is integrated while the model says the '
+                  'actuators have more than this tip move still to make [m]', 1e-4, 0.05,
+                  read_only=True),
+            Param('tracker_latency', 0.03, 'age of a tip measurement when it arrives [s]',
+                  0.0, 1.0, read_only=True),
+            Param('actuator_time_constant', 0.2, 'time constant of the tip following a new '
+                  'setpoint (pressure loop + elastomer), for the predicted move still to come '
+                  '[s]', 0.01, 5.0, read_only=True),
             Param('measurement_timeout', 0.5, 'tip_measurement silent this long: open loop, '
                   'the correction held [s]', 0.05, 10.0, read_only=True),
             Param('outlier_distance', 0.005, 'a measurement this far from the last accepted '
@@ -158,11 +166,15 @@ class IkNode(SoftarmNode):
         self.create_timer(DIAGNOSTIC_PERIOD, self.diagnostics.publish)
         self.diagnostics.update(OK, 'waiting for a tip goal')
         self.feedback = CorrectedGoal(self.dimensions, TipCorrectionParams(
-            gain=self.params['correction_gain'],
+            gain=self.params['correction_gain'], fine_gain=self.params['fine_gain'],
+            fine_band=self.params['fine_band'],
             max_correction=max(self.params['max_correction'], 1e-9),
             stale_after=self.params['measurement_timeout'],
             outlier_distance=self.params['outlier_distance']),
-            timeout=self.params['measurement_timeout'], settle=self.params['correction_settle'])
+            timeout=self.params['measurement_timeout'],
+            settle_distance=self.params['settle_distance'],
+            delay=self.params['tracker_latency'],
+            time_constant=self.params['actuator_time_constant'])
         self._feedback_lock = threading.Lock()
         self._tracking = 'no tip_measurement yet'  # closed-loop state on /diagnostics
         self.create_subscription(PointStamped, 'tip_measurement', self.on_tip_measurement,
@@ -203,19 +215,10 @@ class IkNode(SoftarmNode):
             self.get_logger().warning(f'goal rejected: {problem}',
                                       throttle_duration_sec=LOG_THROTTLE)
             return
-        target = goal
-        with self._feedback_lock:
-            if self._closing_loop():
-                corrected = self.feedback.target_for(goal[:self.dimensions])
-                target = tuple(corrected.tolist()) + goal[self.dimensions:]
-        if self._mailbox.put(('goal', goal, target)):
+        if self._mailbox.put(('goal', goal, goal)):
             self.diagnostics.count('superseded_goals')
 
     # -- closed loop ---------------------------------------------------------------------
-    def _closing_loop(self) -> bool:
-        """Return True while goals are corrected: closed_loop on and measurements coming."""
-        return self.params['closed_loop'] and not self.feedback.stale(time.monotonic())
-
     def on_tip_measurement(self, msg: PointStamped) -> None:
         """Take a tracker's tip measurement; post a corrected target when one is due."""
         p = msg.point
@@ -270,7 +273,7 @@ class IkNode(SoftarmNode):
                 if kind == 'correction':
                     self._correct(goal, target)
                 else:
-                    self._solve(goal, target)
+                    self._solve(goal)
             except Exception as exc:  # noqa: BLE001 - a bug must not end the solver thread
                 if not self.context.ok():
                     return  # shutting down: the publishers are gone
@@ -293,10 +296,15 @@ class IkNode(SoftarmNode):
                 self.feedback.unmet()  # no converged solution: the correction may only shrink
                 self.diagnostics.count('unmet_corrections')
                 return
-            self.feedback.saturated = False
-            if self._at_limit(outcome.result):
-                self.feedback.achieved(outcome.result.tip[:self.dimensions])
-                self.diagnostics.count('saturated_corrections')
+            tip = outcome.result.tip[:self.dimensions]
+            self.feedback.commanded(goal[:self.dimensions], target[:self.dimensions], tip,
+                                    time.monotonic())
+            if outcome.result.error > BACK_CALCULATE:
+                # Not all of the target met (a pressure bound, the trust region, a damped step
+                # short of it): the correction becomes what the model reached (anti-windup).
+                self.feedback.achieved(tip)
+                if outcome.result.error > self.params['tolerance']:
+                    self.diagnostics.count('saturated_corrections')
         self.warm_start = outcome.result.pressures
         self.last_setpoint = outcome.setpoint
         self.setpoint_pub.publish(Float64MultiArray(data=outcome.setpoint))
@@ -304,19 +312,13 @@ class IkNode(SoftarmNode):
         self.diagnostics.set_values(correction=[round(float(c), 6)
                                                 for c in self.feedback.correction])
 
-    def _solve(self, goal, target=None) -> None:
+    def _solve(self, goal) -> None:
+        """Solve a new goal as it is (its correction starts from zero); publish or report."""
         started = time.monotonic()
-        target = goal if target is None else target
         try:
-            corrected = tuple(target) != tuple(goal)
-            outcome = self.solver.solve(target[:self.dimensions], best_effort=corrected)
-            if outcome.setpoint is None and corrected:
-                # No converged solution near the corrected target: the goal itself, uncorrected.
-                outcome = self.solver.solve(goal[:self.dimensions])
-                target = goal
-                if outcome.setpoint is not None:
-                    with self._feedback_lock:
-                        self.feedback.reset()
+            # Closed loop: solved without the warm start, so the bending branch a new goal
+            # starts on does not depend on where the last goal's correction left the arm.
+            outcome = self.solver.solve(goal[:self.dimensions], fresh=self.params['closed_loop'])
         except SolverDied as exc:
             self.diagnostics.count('solver_restarts')
             self.diagnostics.report(ERROR, f'goal not solved: {exc}', last_goal=list(goal))
@@ -335,9 +337,8 @@ class IkNode(SoftarmNode):
         self.warm_start = result.pressures
         self.last_setpoint = outcome.setpoint
         with self._feedback_lock:
-            self.feedback.accepted(goal[:self.dimensions], target[:self.dimensions])
-            if self._at_limit(result):  # a corrected target out of reach
-                self.feedback.achieved(result.tip[:self.dimensions])
+            self.feedback.commanded(goal[:self.dimensions], goal[:self.dimensions],
+                                    result.tip[:self.dimensions], time.monotonic())
         self.setpoint_pub.publish(Float64MultiArray(data=outcome.setpoint))
         self.diagnostics.count('goals_accepted')
         self.diagnostics.report(OK, 'goal accepted', last_goal=list(goal),
@@ -345,14 +346,6 @@ class IkNode(SoftarmNode):
                                 solve_time=solve_time,
                                 **{'segment_pressures' if self.dimensions == 2
                                    else 'chamber_pressures': result.pressures.tolist()})
-
-    def _at_limit(self, result) -> bool:
-        """Return True if a solve missed its target with a pressure at a bound (saturated)."""
-        if result.error <= self.params['tolerance']:
-            return False
-        p = np.abs(np.asarray(result.pressures, dtype=float)) / self.params['max_pressure']
-        low = self.dimensions == 3 and np.any(p <= 1 - SATURATED)  # 3-D: 0..max per chamber
-        return bool(np.any(p >= SATURATED) or low)
 
     def destroy_node(self) -> None:
         """Stop the solver thread and process (the solve in hand finishes: one deadline)."""

@@ -1,0 +1,187 @@
+"""
+The closed tip loop in lockstep simulated time, without ROS (issue 16).
+
+What ``softarm bringup --sim`` runs for a tip goal, step for step in one thread: the simulated
+bench of the profile (its ``truth`` section: the robot that is not the model), the pressure PI
+at the sensor rate, the simulated tracker, :class:`~softarm_ros.control.tip_correction.
+CorrectedGoal` and the :class:`~softarm_ros.ik.goal.GoalSolver`, with the tracker's latency and
+the loop's delays in simulated time. Deterministic for a seed, and independent of the machine's
+load, so it is where the loop is tuned and what its unit tests run; the node tests check that
+the nodes do the same over ROS.
+
+Units: s (simulated), m, Pa.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+import math
+from typing import Any, Mapping
+
+import numpy as np
+from softarm_ros.control.pressure import PressureController, PressureControllerParams
+from softarm_ros.control.tip_correction import BACK_CALCULATE, CorrectedGoal, TipCorrectionParams
+from softarm_ros.hardware.board import hardware_limits
+from softarm_ros.ik.goal import GoalSolver
+from softarm_ros.sim.bench import build_bench, tip_goal_setup
+from softarm_ros.sim.truth import SimulatedTracker, truth_params
+
+
+@dataclass(frozen=True)
+class TipLoopSettings:
+    """
+    The ik_node parameters of the loop (same names and defaults as the node's).
+
+    closed_loop False: the open loop, for comparison.
+    """
+
+    closed_loop: bool = True
+    correction_gain: float = 10.0
+    fine_gain: float = 4.0
+    fine_band: float = 5e-4
+    max_correction: float = 0.06
+    settle_distance: float = 2e-3
+    tracker_latency: float = 0.03
+    actuator_time_constant: float = 0.2
+    outlier_distance: float = 0.005
+    measurement_timeout: float = 0.5
+    tolerance: float = 1e-3
+    deadline: float = 0.1
+    fresh_goals: bool = True
+    solve_time: float = 0.0  # s from a correction's target to its setpoint (the node: ~0.03)
+
+
+@dataclass
+class TipLoopRun:
+    """
+    What one run did, a sample per simulation step.
+
+    t (T,) [s], true tip (T, D) [m], goal index (T,), correction (T, D) [m], pending move
+    (T, D) [m], gate closed (T,), chamber setpoints (T, n) [Pa].
+    """
+
+    t: list = field(default_factory=list)
+    tip: list = field(default_factory=list)
+    goal: list = field(default_factory=list)
+    correction: list = field(default_factory=list)
+    pending: list = field(default_factory=list)
+    settling: list = field(default_factory=list)
+    setpoint: list = field(default_factory=list)
+
+    def arrays(self):
+        return (np.asarray(self.t), np.asarray(self.tip), np.asarray(self.goal),
+                np.asarray(self.correction))
+
+
+def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
+                 settings: TipLoopSettings | None = None, seed: int = 0,
+                 silence: tuple[float, float] | None = None,
+                 outlier: tuple[float, Any] | None = None) -> TipLoopRun:
+    """
+    Drive ``goals`` (K, D) [m] for ``hold`` simulated s each; return the run.
+
+    silence: (start, duration) [s] during which the tracker delivers nothing; outlier:
+    (time [s], offset (D,) [m]) one measurement displaced by ``offset``.
+    """
+    settings = settings or TipLoopSettings()
+    setup = tip_goal_setup(profile)
+    dims = setup.dimensions
+    bench = build_bench(profile, seed=seed)
+    limits = hardware_limits(profile)
+    dt = 1.0 / float(limits['sensor_rate'])
+    gains = dataclasses.replace(PressureControllerParams.from_dict(
+        profile.get('pressure_controller') or {}), upper=max(limits['max_duty'], 1e-9))
+    n_chambers = len(bench.true_pressure)
+    controller = PressureController(n_chambers, gains)
+    solver = GoalSolver(setup.model, setup.tip_force, setup.max_pressure, settings.tolerance,
+                        deadline=settings.deadline)
+    feedback = CorrectedGoal(dims, TipCorrectionParams(
+        gain=settings.correction_gain, fine_gain=settings.fine_gain,
+        fine_band=settings.fine_band, max_correction=max(settings.max_correction, 1e-9),
+        stale_after=settings.measurement_timeout, outlier_distance=settings.outlier_distance),
+        timeout=settings.measurement_timeout, settle_distance=settings.settle_distance,
+        delay=settings.tracker_latency, time_constant=settings.actuator_time_constant)
+    tracker = SimulatedTracker(truth_params(profile) or truth_params({'truth': {}}), seed=seed)
+    setpoint = np.zeros(n_chambers)
+    duty = np.zeros(n_chambers)
+    run = TipLoopRun()
+    t = 0.0
+    reading = bench.step(duty, dt)
+
+    def publish(outcome, goal, target):
+        nonlocal setpoint
+        setpoint = np.asarray(outcome.setpoint, dtype=float)
+        feedback.commanded(goal, target, outcome.result.tip[:dims], t)
+        if outcome.result.error > BACK_CALCULATE:  # not all of the target met: anti-windup
+            feedback.achieved(outcome.result.tip[:dims])
+
+    inflight = None  # (time its answer is published [s], outcome, target)
+    waiting = None  # the newest target asked for while a solve was in flight
+
+    def solve_correction(target):
+        # The node's solver answers after solve_time; its setpoint is published then.
+        return (t + settings.solve_time, solver.solve(target, best_effort=True, local=True),
+                target)
+
+    for k, goal in enumerate(np.asarray(goals, dtype=float)):
+        inflight = waiting = None
+        outcome = solver.solve(goal, fresh=settings.closed_loop and settings.fresh_goals)
+        if outcome.setpoint is not None:
+            publish(outcome, goal, goal)
+        end = t + hold
+        while t < end - 1e-9:
+            before = t
+            duty = controller.update(setpoint, reading.pressure, dt)
+            reading = bench.step(duty, dt)
+            t = reading.time
+            tip = np.asarray(reading.tip[:dims], dtype=float)
+            run.t.append(t)
+            run.tip.append(tip)
+            run.goal.append(k)
+            run.correction.append(feedback.correction.copy())
+            run.pending.append(feedback.pending.copy())
+            run.settling.append(feedback.settling)
+            run.setpoint.append(setpoint.copy())
+            if not settings.closed_loop:
+                continue
+            tracker.advance(before, t, tip)
+            if inflight is not None and inflight[0] <= t + 1e-12:
+                _, outcome, new = inflight
+                inflight = None
+                if outcome.setpoint is not None and np.array_equal(feedback.goal, goal):
+                    publish(outcome, goal, new)
+                if waiting is not None:
+                    inflight, waiting = solve_correction(waiting), None
+            for sampled, point in tracker.due(t):
+                if silence is not None and silence[0] <= sampled < silence[0] + silence[1]:
+                    continue
+                if outlier is not None and before < outlier[0] <= t:
+                    point = point + np.asarray(outlier[1], dtype=float)
+                new = feedback.measure(point, sampled, t)
+                if new is None:
+                    continue
+                if inflight is None:  # one solve at a time; the newest target waits
+                    inflight = solve_correction(new)
+                else:
+                    waiting = new
+    return run
+
+
+def settle_times(run: TipLoopRun, goals, tolerance: float) -> tuple[list, list]:
+    """Per goal: (final error [m], seconds until within ``tolerance`` for good, inf never)."""
+    t, tip, index, _ = run.arrays()
+    errors, times = [], []
+    for k, goal in enumerate(np.asarray(goals, dtype=float)):
+        sel = index == k
+        err = np.linalg.norm(tip[sel] - goal, axis=1)
+        ts = t[sel] - t[sel][0]
+        outside = np.flatnonzero(err > tolerance)
+        if not outside.size:
+            times.append(0.0)
+        elif outside[-1] + 1 < err.size:
+            times.append(float(ts[outside[-1] + 1]))
+        else:
+            times.append(math.inf)
+        errors.append(float(err[-1]))
+    return errors, times

@@ -1,0 +1,106 @@
+"""
+The closed tip loop in lockstep simulated time (issue 16), ROS-free: sim/tip_loop.py.
+
+The simulated arm is the profile's ``truth`` (15 % stiffer, 20 % heavier dead load than the
+model the IK uses, or the model itself); the tracker has 0.3 mm noise, 30 ms latency, 60 Hz;
+the correction's solve is answered 30 ms later, as ik_node's solver process does. Seeded, and
+independent of the machine's load: these tests hold on a busy machine.
+
+Truths: the true tip (the simulator's own arm); the open-loop miss the mismatch causes (the
+same run with the loop off).
+"""
+
+import numpy as np
+import pytest
+from softarm_ros.demos.arm_model import demo_targets
+from softarm_ros.demos.closed_loop import MISMATCH, write_profile_with_truth
+from softarm_ros.models.discretized import arm_operating_point, PlanarArm
+from softarm_ros.profile import load_profile, section
+from softarm_ros.sim.tip_loop import run_tip_loop, settle_times, TipLoopSettings
+
+pytestmark = pytest.mark.slow
+
+NODE_LIKE = TipLoopSettings(solve_time=0.03)
+OPEN = TipLoopSettings(closed_loop=False)
+REACHED = 0.5e-3  # m
+
+
+def _goals():
+    arm = section(load_profile('two_segment_arm'), 'arm')
+    return demo_targets(PlanarArm.from_dict(arm), arm_operating_point(arm)[0])
+
+
+def _profile(tmp_path, truth):
+    return write_profile_with_truth(load_profile('two_segment_arm'), tmp_path / 'arm.yaml',
+                                    truth=truth)
+
+
+def _final_mean_errors(run, goals, window=0.5):
+    """Per goal: the true tip's mean error [m] over the last ``window`` s of its hold."""
+    t, tip, index, _ = run.arrays()
+    out = []
+    for k, goal in enumerate(np.asarray(goals)):
+        sel = index == k
+        late = sel & (t >= t[sel][-1] - window)
+        out.append(float(np.mean(np.linalg.norm(tip[late] - goal, axis=1))))
+    return out
+
+
+def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
+    """
+    Mismatched arm (E +15 %, dead load +20 %): open loop misses by 5-30 mm.
+
+    Closed loop, every goal ends within 0.5 mm of the true tip, the first five within 3 s.
+    The two far goals (139, 24) and (129, 35) mm take 3.2-4 s (measured over seeds 0-2): the
+    model's tip hardly moves with one combination of pressures there, so the damped correction
+    steps are short in that direction -- the known gap to the issue's 3 s, docs/models.md.
+    """
+    goals = _goals()
+    profile = _profile(tmp_path, MISMATCH)
+    open_errors, _ = settle_times(run_tip_loop(profile, goals, 2.0, OPEN), goals, REACHED)
+    assert min(open_errors) > 4e-3 and max(open_errors) > 25e-3
+    run = run_tip_loop(profile, goals, 5.0, NODE_LIKE)
+    errors, times = settle_times(run, goals, REACHED)
+    assert max(errors) <= REACHED, errors
+    assert max(times[:5]) <= 3.0, times
+    assert max(times) <= 5.0, times
+
+
+@pytest.mark.xfail(strict=False, reason='not met (issue 16 open): mean errors over the last '
+                   '0.5 s of 3 s, closed loop 0.14-0.66 mm, open loop 0.02-0.35 mm (seed 0); '
+                   'the far goals sit where a small pressure error moves the tip most')
+def test_truth_is_the_model_closed_loop_keeps_the_tip_within_0_2_mm(tmp_path):
+    """
+    Truth = model: the open loop is already right; the closed loop must not spoil it.
+
+    Judged on the mean error over the last 0.5 s of a 3 s hold (the tip's wander with the
+    tracker's noise is part of what is judged; a single sample would judge the noise). The
+    issue's target; today it fails, for the open loop too at the two far goals (0.26-0.43 mm
+    after 3-6 s: pressure-tracking error through the weak direction of the tip Jacobian), and
+    the closed loop, seeing the lag of the pressure loop's tail as error, is worse at 3 s
+    (0.14-0.66 mm) and no better at 6 s (0.05-0.43 mm).
+    """
+    goals = _goals()
+    profile = _profile(tmp_path, {'stiffness_scale': 1.0})
+    closed = _final_mean_errors(run_tip_loop(profile, goals, 3.0, NODE_LIKE), goals)
+    assert max(closed) <= 0.2e-3, closed
+
+
+def test_silent_tracker_and_an_outlier_move_the_tip_by_less_than_their_bounds(tmp_path):
+    """
+    Tracker silent for 1 s, then one measurement 20 mm off: the tip holds.
+
+    Truth: the true tip's largest move from one 33 ms step to the next after the goal has
+    settled, against the issue's bounds (1 mm for the silence, 0.5 mm for the outlier), and its
+    error staying within 0.5 mm throughout.
+    """
+    goal = [_goals()[2]]
+    profile = _profile(tmp_path, MISMATCH)
+    run = run_tip_loop(profile, goal, 6.0, NODE_LIKE, silence=(3.0, 1.0),
+                       outlier=(5.0, [0.02, 0.0]))
+    t, tip, _, _ = run.arrays()
+    late = t >= 2.9
+    error = np.linalg.norm(tip[late] - goal[0], axis=1)
+    moves = np.linalg.norm(np.diff(tip[late], axis=0), axis=1)
+    assert error.max() <= REACHED
+    assert moves.max() <= 0.5e-3
