@@ -191,3 +191,26 @@ def test_deadline_does_not_change_a_solve_that_finishes_in_time():
 def test_deadline_must_be_a_positive_number(deadline):
     with pytest.raises(ValueError, match='deadline'):
         solve_tip_ik(ARM, (0.1, -0.05), tuple(LOAD), MAX_PRESSURE, deadline=deadline)
+
+
+def test_trust_region_bounds_each_pressure_step_from_the_warm_start():
+    """
+    A correction's solve (warm start alone) moves no scaled pressure by more than the region.
+
+    Truth: the bound itself, |p - p_warm| <= r * max_pressure; a target the region cannot reach
+    is answered with success=False and the best pressures inside it, which come nearer to the
+    target than the warm start's tip (the region's edge, on the way).
+    """
+    warm = np.array([0.5, 0.3]) * MAX_PRESSURE
+    far = ARM.solve(np.array([0.7, 0.1]) * MAX_PRESSURE, LOAD).tip[:2]
+    result = solve_tip_ik(ARM, far, LOAD, MAX_PRESSURE, warm_start=warm, cold_starts=False,
+                          trust_region=0.05)
+    assert not result.success
+    assert np.all(np.abs(result.pressures - warm) <= 0.05 * MAX_PRESSURE * (1 + 1e-9))
+    start_tip = ARM.solve(warm, LOAD).tip[:2]
+    assert result.error < math.dist(start_tip, far)
+    free = solve_tip_ik(ARM, far, LOAD, MAX_PRESSURE, warm_start=warm, cold_starts=False)
+    assert free.success  # the same request without the region reaches it
+    with pytest.raises(ValueError):
+        solve_tip_ik(ARM, far, LOAD, MAX_PRESSURE, warm_start=warm, cold_starts=False,
+                     trust_region=0.0)

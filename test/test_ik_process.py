@@ -56,3 +56,19 @@ def test_the_child_ignores_sigint(process):
     target = ARM.solve([5e3, 5e3], LOAD).tip[:2]
     assert process.solve(target).setpoint is not None
     assert process.restarts == 0
+
+
+def test_fresh_ignores_the_warm_start_here_and_in_the_child(process):
+    """
+    ``fresh`` (a closed loop's new goal) solves as a solver with no history would.
+
+    Truth: a new GoalSolver on the same target; bit-identical pressures, in the child too.
+    """
+    target = ARM.solve([40e3, 50e3], LOAD).tip[:2]
+    after = ARM.solve([57e3, -40e3], LOAD).tip[:2]  # a history that leaves another branch
+    history = GoalSolver(ARM, LOAD, MAX_PRESSURE, 1e-3, 1e-5, None)
+    history.solve(after)
+    process.solve(after)
+    clean = GoalSolver(ARM, LOAD, MAX_PRESSURE, 1e-3, 1e-5, None).solve(target)
+    for outcome in (history.solve(target, fresh=True), process.solve(target, fresh=True)):
+        np.testing.assert_array_equal(outcome.result.pressures, clean.result.pressures)
