@@ -187,10 +187,14 @@ class CorrectedGoal:
     ``wall`` are the receiver's clock [s].
     """
 
+    SETTLE_DISTANCE = 2e-3  # m, the gate's default
+    DELAY = 0.03  # s, the tracker's latency by default (the simulated tracker's)
+    TIME_CONSTANT = 0.2  # s, the actuator lag by default (the demo arm's pressure loop)
+
     def __init__(self, dimensions: int, params: TipCorrectionParams | None = None,
                  resolve_step: float = 1e-4, resolve_period: float = 0.05,
-                 timeout: float = 0.5, settle_distance: float = 2e-3,
-                 delay: float = 0.03, time_constant: float = 0.25) -> None:
+                 timeout: float = 0.5, settle_distance: float = SETTLE_DISTANCE,
+                 delay: float = DELAY, time_constant: float = TIME_CONSTANT) -> None:
         for name, value in (('resolve_step', resolve_step), ('timeout', timeout),
                             ('settle_distance', settle_distance),
                             ('time_constant', time_constant)):

@@ -130,26 +130,30 @@ class IkNode(SoftarmNode):
             Param('closed_loop', False, 'correct goals from tip_measurement while it comes '
                   '(integral action in task space; off by default: not yet reliable, '
                   'docs/models.md "Closed-loop tip control")'),
-            Param('correction_gain', 10.0, 'integral gain of the tip correction for an error '
-                  'of fine_band or more [1/s]', 0.01, 50.0, read_only=True),
-            Param('fine_gain', 4.0, 'integral gain as the error goes to zero (less of the '
-                  "tracker's noise integrated) [1/s]", 0.01, 50.0, read_only=True),
-            Param('fine_band', 5e-4, 'error below which the gain falls toward fine_gain [m]',
-                  1e-5, 0.05, read_only=True),
+            Param('correction_gain', TipCorrectionParams.gain, 'integral gain of the tip '
+                  'correction for an error of fine_band or more [1/s]', 0.01, 50.0,
+                  read_only=True),
+            Param('fine_gain', TipCorrectionParams.fine_gain, 'integral gain as the error goes '
+                  "to zero (less of the tracker's noise integrated) [1/s]", 0.01, 50.0,
+                  read_only=True),
+            Param('fine_band', TipCorrectionParams.fine_band, 'error below which the gain '
+                  'falls toward fine_gain [m]', 1e-5, 0.05, read_only=True),
             Param('max_correction', 0.06, 'largest correction of a goal [m]', 0.0, 0.5,
                   read_only=True),
-            Param('settle_distance', 2e-3, 'nothing is integrated while the model says the '
-                  'actuators have more than this tip move still to make [m]', 1e-4, 0.05,
+            Param('settle_distance', CorrectedGoal.SETTLE_DISTANCE, 'after a new goal, nothing '
+                  'is integrated until the model says the tip has less than this move still '
+                  'to make [m]', 1e-4, 0.05, read_only=True),
+            Param('tracker_latency', CorrectedGoal.DELAY, 'age of a tip measurement when it '
+                  'arrives [s]', 0.0, 1.0, read_only=True),
+            Param('actuator_time_constant', CorrectedGoal.TIME_CONSTANT, 'time constant of the '
+                  'tip following a new setpoint (pressure loop + elastomer), for the predicted '
+                  'move still to come [s]', 0.01, 5.0, read_only=True),
+            Param('measurement_timeout', TipCorrectionParams.stale_after, 'tip_measurement '
+                  'silent this long: open loop, the correction held [s]', 0.05, 10.0,
                   read_only=True),
-            Param('tracker_latency', 0.03, 'age of a tip measurement when it arrives [s]',
-                  0.0, 1.0, read_only=True),
-            Param('actuator_time_constant', 0.2, 'time constant of the tip following a new '
-                  'setpoint (pressure loop + elastomer), for the predicted move still to come '
-                  '[s]', 0.01, 5.0, read_only=True),
-            Param('measurement_timeout', 0.5, 'tip_measurement silent this long: open loop, '
-                  'the correction held [s]', 0.05, 10.0, read_only=True),
-            Param('outlier_distance', 0.005, 'a measurement this far from the last accepted '
-                  'one is an outlier [m]', 1e-4, 0.1, read_only=True),
+            Param('outlier_distance', TipCorrectionParams.outlier_distance, 'a measurement '
+                  'this far from the last accepted one is an outlier [m]', 1e-4, 0.1,
+                  read_only=True),
         ])
         self.solver = SolverProcess(setup.model, SolverSettings(
             tuple(self.params['tip_force']), self.params['max_pressure'],

@@ -37,15 +37,15 @@ class TipLoopSettings:
     """
 
     closed_loop: bool = True
-    correction_gain: float = 10.0
-    fine_gain: float = 4.0
-    fine_band: float = 5e-4
+    correction_gain: float = TipCorrectionParams.gain
+    fine_gain: float = TipCorrectionParams.fine_gain
+    fine_band: float = TipCorrectionParams.fine_band
     max_correction: float = 0.06
-    settle_distance: float = 2e-3
-    tracker_latency: float = 0.03
-    actuator_time_constant: float = 0.2
-    outlier_distance: float = 0.005
-    measurement_timeout: float = 0.5
+    settle_distance: float = CorrectedGoal.SETTLE_DISTANCE
+    tracker_latency: float = CorrectedGoal.DELAY
+    actuator_time_constant: float = CorrectedGoal.TIME_CONSTANT
+    outlier_distance: float = TipCorrectionParams.outlier_distance
+    measurement_timeout: float = TipCorrectionParams.stale_after
     tolerance: float = 1e-3
     deadline: float = 0.1
     fresh_goals: bool = True
