@@ -10,6 +10,7 @@ Real ``python -m softarm_ros.cli`` processes; the terminal is a real pseudo-term
 from __future__ import annotations
 
 import os
+import select
 import subprocess
 import sys
 
@@ -101,7 +102,14 @@ def test_progress_lines_come_every_period_on_a_terminal():
         with progress('test', period=0.2, stream=stream):
             time.sleep(0.7)
         stream.flush()
-        text = os.read(master, 4096).decode().replace('\r\n', '\n')
+        # One read returns what the pty has delivered so far (in CI once without the last
+        # line): read until the 'done' line has come.
+        text = ''
+        deadline = time.monotonic() + 5.0
+        while 'done' not in text and time.monotonic() < deadline:
+            if select.select([master], [], [], 0.1)[0]:
+                text += os.read(master, 4096).decode()
+        text = text.replace('\r\n', '\n')
     finally:
         stream.close()
         os.close(master)

@@ -104,3 +104,36 @@ def test_silent_tracker_and_an_outlier_move_the_tip_by_less_than_their_bounds(tm
     moves = np.linalg.norm(np.diff(tip[late], axis=0), axis=1)
     assert error.max() <= REACHED
     assert moves.max() <= 0.5e-3
+
+
+def _segment_goals():
+    """Five reachable tips of the Timoshenko segment: the model's FK of random pressures."""
+    from softarm_ros.models.timoshenko import TimoshenkoSegment
+
+    segment = TimoshenkoSegment.from_dict(section(load_profile('timoshenko_segment'),
+                                                  'timoshenko'))
+    pressures = np.random.default_rng(16).uniform(0.0, 100e3, (5, 3))
+    return [segment.tip_pose(p).tip for p in pressures]
+
+
+@pytest.mark.parametrize('stiffness', [1.0, 1.15], ids=['truth-is-model', 'E+15%'])
+def test_segment_closed_loop_within_half_a_millimetre_in_3_s(tmp_path, stiffness):
+    """
+    The Timoshenko segment (paper 001), 3-D goals, true E and G 15 % higher or the model's.
+
+    Truth: the true segment's tip (the same Timoshenko model with the scaled moduli, on the
+    simulated chambers). Open loop with E +15 % the tip falls short by 0.8-1.6 mm (the
+    segment bends less); closed loop every goal within 0.5 mm within 3 s, either way.
+    """
+    goals = _segment_goals()
+    profile = write_profile_with_truth(load_profile('timoshenko_segment'),
+                                       tmp_path / 'segment.yaml',
+                                       truth={'stiffness_scale': stiffness})
+    open_errors, _ = settle_times(run_tip_loop(profile, goals, 2.0, OPEN), goals, REACHED)
+    if stiffness > 1.0:
+        assert min(open_errors) > REACHED  # the case the loop is for
+    else:
+        assert max(open_errors) <= 0.1e-3  # truth = model: the open loop is right
+    errors, times = settle_times(run_tip_loop(profile, goals, 3.0, NODE_LIKE), goals, REACHED)
+    assert max(errors) <= REACHED, errors
+    assert max(times) <= 3.0, times

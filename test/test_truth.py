@@ -109,3 +109,36 @@ def test_the_closed_loop_demo_writes_a_loadable_profile_with_its_truth(tmp_path)
     again = write_profile_with_truth(written, tmp_path / 'b.yaml', truth={'load_scale': 0.9})
     assert dict(again['truth']) == {'load_scale': 0.9}  # replaced, not merged
     assert section(again, 'arm') == section(load_profile('two_segment_arm'), 'arm')
+
+
+def test_segment_bench_tip_is_the_true_segment_at_the_lagged_pressures():
+    """
+    The Timoshenko segment's bench with a truth section reports the true segment's tip.
+
+    Truths: one valve held open for 3 s (no PWM ripple: the chamber at the supply), the
+    effective pressures (a lag of 0.1 s) equal the true chamber pressures, so the tip is the
+    true model's ``tip_pose`` at them (clipped to the model's 0..160 kPa); a stiffer
+    truth (E and G x 1.5, small deflection: a linear beam) bends 1/1.5 as far from the
+    unpressurised tip; without a truth section there is no tip; the base offset shifts it.
+    """
+    from softarm_ros.models.timoshenko import TimoshenkoSegment
+    from softarm_ros.sim.truth import true_segment_section
+
+    base = dict(load_profile('timoshenko_segment'))
+    assert build_bench(base).step(np.full(3, 0.3), 0.1).tip is None
+    model = TimoshenkoSegment.from_dict(section(base, 'timoshenko'))
+    rest = np.asarray(model.tip_pose(np.zeros(3)).tip)
+    tips = {}
+    for scale in (1.0, 1.5):
+        profile = {**base, 'truth': {'stiffness_scale': scale, 'base_offset': [0.001, 0.0]}}
+        bench = build_bench(profile)
+        for _ in range(90):
+            reading = bench.step([1.0, 0.0, 0.0], 1 / 30)
+        true = TimoshenkoSegment.from_dict(true_segment_section(
+            section(base, 'timoshenko'), TruthParams(stiffness_scale=scale)))
+        held = np.clip(bench.true_pressure, 0.0, true.max_pressure)
+        expected = np.asarray(true.tip_pose(held).tip) + [0.001, 0.0, 0.0]
+        np.testing.assert_allclose(reading.tip[:3], expected, atol=2e-6)
+        tips[scale] = np.asarray(reading.tip[:3]) - [0.001, 0.0, 0.0] - rest
+    assert np.linalg.norm(tips[1.0]) > 1e-3  # it bends, visibly
+    np.testing.assert_allclose(tips[1.5][:2], tips[1.0][:2] / 1.5, rtol=0.05)

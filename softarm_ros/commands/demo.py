@@ -56,10 +56,13 @@ def add_arguments(parser):
                              'simulated tip tracker; the seven goals open loop, then closed '
                              'loop; exit 0 only if every closed-loop error is within '
                              '--tolerance-mm (default 0.5 mm here)')
-    parser.add_argument('--hardware', choices=('board', 'sim'), default='board',
+    parser.add_argument('--hardware', choices=('board', 'sim'), default=None,
                         help='board (default): serial_bridge_node and the simulated Arduino '
                              'on a pseudo-terminal, in real time; sim: the lockstep '
-                             'sim_hardware_node, faster than real time')
+                             'sim_hardware_node, faster than real time. With --closed-loop '
+                             'the default is sim (sim_hardware_node in real time, with its '
+                             'tracker); board runs the closed loop through the link, the true '
+                             "arm driven by the board's chamber pressures")
     add_json(parser)
 
 
@@ -94,7 +97,7 @@ def run_stack_demo(args) -> int:
     goals = demo_targets(PlanarArm.from_dict(arm_section), load)
     tolerance = args.tolerance_mm * 1e-3
     log = (lambda *a, **k: None) if args.json else print
-    board = args.hardware == 'board'
+    board = args.hardware != 'sim'
     where = ('the serial bridge and the simulated Arduino (real time)' if board
              else 'the lockstep simulated bench')
     log(f'Two-segment arm, full stack through {where}: {len(goals)} tip goals (paper 000 '
@@ -135,7 +138,7 @@ def run_stack_demo(args) -> int:
                     'predicted_error': [g.predicted_error for g in result.goals],
                     'settle_time': [g.settle_time for g in result.goals],
                     'tolerance': tolerance, 'joint': joint, 'elapsed': elapsed,
-                    'hardware': args.hardware,
+                    'hardware': 'board' if board else 'sim',
                     'link': {k: v for k, v in result.link.items() if k not in ('applied', 'bag')},
                     'bag': str(bag) if bag else None,
                     'plot': str(plot_path) if plot_path else None,
@@ -169,6 +172,7 @@ def run_closed_loop(args) -> int:
     from softarm_ros.demos.closed_loop import (
         plot_closed_loop,
         run_closed_loop_demo,
+        run_closed_loop_on_board,
         write_profile_with_truth,
     )
     from softarm_ros.models.discretized import arm_operating_point, PlanarArm
@@ -184,7 +188,8 @@ def run_closed_loop(args) -> int:
     goals = demo_targets(PlanarArm.from_dict(arm_section), arm_operating_point(arm_section)[0])
     tolerance = (args.tolerance_mm if args.tolerance_mm != TOLERANCE * 1e3 else 0.5) * 1e-3
     log = (lambda *a, **k: None) if args.json else print
-    result = run_closed_loop_demo(profile, goals, tolerance=tolerance, log=log)
+    run_demo = run_closed_loop_on_board if args.hardware == 'board' else run_closed_loop_demo
+    result = run_demo(profile, goals, tolerance=tolerance, log=log)
     plot_path = None
     if not args.no_plot:
         plot_path = out / 'demo_closed_loop.png'

@@ -75,18 +75,120 @@ def run_closed_loop_demo(profile: Mapping[str, Any], goals, tolerance: float = 0
     window), ``settle_times`` (s, closed loop, inf where never within ``tolerance``),
     ``truth`` (the section used), ``trace`` ((T, 3): s, m, m) and ``windows``.
     """
-    from geometry_msgs.msg import PointStamped, PoseStamped
+    from geometry_msgs.msg import PoseStamped
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from softarm_ros.demos.stack import _wait, _Watch, WALL_TIMEOUT
+    from softarm_ros.demos.stack import _Watch
     from softarm_ros.nodes._bringup import Bringup
-    from softarm_ros.nodes.base import BASE_FRAME
-    from softarm_ros.nodes.qos import COMMAND_QOS, SENSOR_QOS
+    from softarm_ros.nodes.qos import SENSOR_QOS
 
     stack = Bringup(profile, mode='sim', executor='events')
     watch = _Watch()
     operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)
     operator.create_subscription(PoseStamped, 'sim/tip_truth', watch.on_truth, SENSOR_QOS)
+    try:
+        windows = _drive_open_then_closed(stack, operator, watch, goals, open_hold, closed_hold,
+                                          log)
+    finally:
+        stack.shutdown()
+    return _result(profile, goals, watch, windows, tolerance)
+
+
+def run_closed_loop_on_board(profile: Mapping[str, Any], goals, tolerance: float = 0.5e-3,
+                             open_hold: float = OPEN_HOLD, closed_hold: float = CLOSED_HOLD,
+                             seed: int = 0, log=print) -> dict:
+    """
+    :func:`run_closed_loop_demo` through the hardware link: ``softarm bringup --port``.
+
+    The simulated Arduino on a real pseudo-terminal runs the chambers; the true arm (the
+    profile's ``truth`` section) is driven by the mean chamber pressures the board's plant
+    integrates (:class:`~softarm_ros.sim.arm.ArmMechanics`, every ``TRUTH_PERIOD``), and a
+    :class:`~softarm_ros.sim.truth.SimulatedTracker` on it publishes ``tip_measurement``,
+    stamped with its capture time (wall clock: there is no simulated clock on the link).
+    Returns what :func:`run_closed_loop_demo` returns.
+    """
+    import tempfile
+
+    from geometry_msgs.msg import PointStamped
+    from rclpy.node import Node
+    from rclpy.time import Time
+    from softarm_ros.demos.stack import _Watch, TRUTH_PERIOD
+    from softarm_ros.hardware.sim_arduino import from_profile
+    from softarm_ros.models.discretized import PlanarArm
+    from softarm_ros.nodes._bringup import Bringup
+    from softarm_ros.nodes.base import BASE_FRAME
+    from softarm_ros.nodes.qos import SENSOR_QOS
+    from softarm_ros.profile import section
+    from softarm_ros.sim.arm import ArmMechanics
+    from softarm_ros.sim.bench import arm_operating_point, build_bench
+    from softarm_ros.sim.truth import SimulatedTracker, true_arm_section, truth_params
+
+    truth = truth_params(profile) or truth_params({'truth': {}})
+    load = tuple(truth.load_scale * f for f in arm_operating_point(profile)[0])
+    true_arm = PlanarArm.from_dict(true_arm_section(section(profile, 'arm'), truth))
+    mechanics = ArmMechanics(true_arm, load, build_bench(profile).time_constant)
+    tracker = SimulatedTracker(truth, seed=seed)
+    offset = np.asarray(truth.base_offset, dtype=float)
+    watch = _Watch()
+    with tempfile.TemporaryDirectory(prefix='softarm_closed_loop_') as tmp:
+        link = f'{tmp}/ttySOFTARM'
+        board = from_profile(profile, link=link, seed=seed).start()
+        stack = None
+        try:
+            stack = Bringup(profile, mode='port', port=link, executor='events')
+            operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)
+            measurement_pub = operator.create_publisher(PointStamped, 'tip_measurement',
+                                                        SENSOR_QOS)
+            start = time.monotonic()
+            last = {'integral': board.pressure_integral, 'wall': 0.0}
+
+            def sample_truth() -> None:
+                # The mean chamber pressures since the last update drive the arm's lag (an
+                # instantaneous sample would alias the 30 Hz PWM ripple).
+                now = time.monotonic() - start
+                (t0, i0), (t1, i1) = last['integral'], board.pressure_integral
+                last['integral'] = (t1, i1)
+                if t1 <= t0:
+                    return
+                shape = mechanics.update((i1 - i0) / (t1 - t0), t1 - t0)
+                tip = np.asarray(shape.tip[:2], dtype=float) + offset
+                with watch.lock:
+                    watch.truth.append((now, float(tip[0]), float(tip[1]), float(shape.tip[2])))
+                tracker.advance(last['wall'], now, tip)
+                last['wall'] = now
+                clock = operator.get_clock().now().nanoseconds
+                for sampled, point in tracker.due(now):
+                    msg = PointStamped()
+                    msg.header.frame_id = BASE_FRAME
+                    # Stamped with its capture time, as a tracker stamps it.
+                    msg.header.stamp = Time(nanoseconds=clock - int((now - sampled) * 1e9)
+                                            ).to_msg()
+                    msg.point.x, msg.point.y = float(point[0]), float(point[1])
+                    measurement_pub.publish(msg)
+
+            operator.create_timer(TRUTH_PERIOD, sample_truth)
+            windows = _drive_open_then_closed(stack, operator, watch, goals, open_hold,
+                                              closed_hold, log)
+        finally:
+            if stack is not None:
+                stack.shutdown()
+            board.stop()
+    return _result(profile, goals, watch, windows, tolerance)
+
+
+def _drive_open_then_closed(stack, operator, watch, goals, open_hold: float,
+                            closed_hold: float, log) -> dict:
+    """
+    Start ``stack`` with ``operator``; drive ``goals`` open loop, then closed loop.
+
+    Returns the windows per mode: ``(goal, start, end)`` on ``watch``'s clock. Removes and
+    destroys ``operator`` (the caller shuts the stack down).
+    """
+    from geometry_msgs.msg import PointStamped
+    from rclpy.parameter import Parameter
+    from softarm_ros.demos.stack import _wait, WALL_TIMEOUT
+    from softarm_ros.nodes.base import BASE_FRAME
+    from softarm_ros.nodes.qos import COMMAND_QOS
+
     goal_pub = operator.create_publisher(PointStamped, 'tip_goal', COMMAND_QOS)
     ik = stack.nodes['ik_node']
     stack.add_node(operator)
@@ -114,7 +216,10 @@ def run_closed_loop_demo(profile: Mapping[str, Any], goals, tolerance: float = 0
     finally:
         stack.remove_node(operator)
         operator.destroy_node()
-        stack.shutdown()
+    return windows
+
+
+def _result(profile, goals, watch, windows, tolerance: float) -> dict:
     with watch.lock:
         trace = np.array([t[:3] for t in watch.truth])
     errors = {mode: [_errors(trace, g, s, e) for g, s, e in windows[mode]] for mode in windows}

@@ -84,8 +84,8 @@ class SimHardwareNode(SoftarmNode):
                   'truth section sets its rate, noise, latency and dropouts)'),
         ])
         self.bench = build_bench(self.profile, seed=self.params['seed'])
-        # The simulated tracker: the true tip as a camera would measure it (arm only: the
-        # other benches have no true tip of their own).
+        # The simulated tracker: the true tip as a camera would measure it (the arm, and the
+        # Timoshenko segment with a truth section: the other benches have no true tip).
         self.tracker = SimulatedTracker(truth or truth_params({'truth': {}}),
                                         seed=self.params['seed'])
         self.n_valves = self.bench.n_valves
@@ -241,12 +241,14 @@ class SimHardwareNode(SoftarmNode):
         """Sample the true tip over the step just taken; publish what the tracker delivers."""
         if not self.params['tracker'] or reading.tip is None:
             return
-        self.tracker.advance(before, reading.time, reading.tip[:2])
+        # The tip's position: (x, y) of the planar arm's (x, y, heading), (x, y, z) in 3-D.
+        self.tracker.advance(before, reading.time, reading.tip[:-1])
         for sampled, point in self.tracker.due(reading.time):
             msg = PointStamped()
             msg.header.stamp = sim_time_msg(sampled)  # capture time, as a tracker stamps it
             msg.header.frame_id = self.params['frame_id']
             msg.point.x, msg.point.y = float(point[0]), float(point[1])
+            msg.point.z = float(point[2]) if len(point) > 2 else 0.0
             self.tracker_pub.publish(msg)
 
     def publish_diagnostics(self) -> None:

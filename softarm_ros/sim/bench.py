@@ -186,6 +186,31 @@ def build_bench(profile: Mapping[str, Any], seed: int = 0):
                        f'extensor muscle, {", ".join(CHAMBER_ROBOTS)})')
 
 
+def _true_tip(profile: Mapping[str, Any], model: str, sim) -> dict:
+    """
+    Return ChamberBench's true-tip arguments for a profile with a ``truth`` section.
+
+    The Timoshenko segment only (its true robot: :func:`~softarm_ros.sim.truth.
+    true_segment_section`); other robots, or no ``truth`` section: none.
+    """
+    from softarm_ros.sim.truth import true_segment_section, truth_params
+
+    truth = truth_params(profile)
+    if truth is None or model != 'timoshenko':
+        return {}
+    from softarm_ros.models.timoshenko import TimoshenkoSegment
+
+    segment = TimoshenkoSegment.from_dict(true_segment_section(section(profile, model), truth))
+
+    def tip(pressures):
+        # The model holds for 0..max_pressure; a chamber filling past it (its supply is higher,
+        # and the over-pressure vent acts on the readings) bends no further in the simulation.
+        return segment.tip_pose(np.clip(pressures, 0.0, segment.max_pressure)).tip
+
+    return {'tip_model': tip, 'mechanical_time_constant': sim.mechanical_time_constant,
+            'base_offset': truth.base_offset}
+
+
 @dataclass(frozen=True)
 class BenchReading:
     """One step of a bench: measured values and, where the robot has one, the true tip."""
@@ -194,7 +219,8 @@ class BenchReading:
     pressure: np.ndarray  # (n_valves,) Pa gauge, measured
     joint_names: tuple
     joint_positions: np.ndarray  # rad or m, measured
-    tip: tuple | None = None  # (x, y, heading) true tip [m, m, rad] or None
+    # true tip: (x, y, heading) [m, m, rad] planar, (x, y, z, 0) [m, m, m, rad] 3-D, or None
+    tip: tuple | None = None
 
 
 class _PlantBench:
@@ -318,7 +344,11 @@ class ChamberBench(_PlantBench):
     pressure readings spread evenly over the step (an oversampled ADC, as :class:`ArmBench`
     does), which averages the PWM ripple out of the measurement. There are no joints
     (``joint_names`` is empty) and no true tip (``tip`` is None): the only truth such a bench
-    could give is the same model shape_node already evaluates, so it gives none.
+    could give is the same model shape_node already evaluates, so it gives none -- unless
+    ``tip_model`` is given (a profile's ``truth`` section for the Timoshenko segment, issue 16:
+    a robot that is not the model), then ``tip`` is ``(x, y, z, 0)`` [m, m, m, rad]: the true
+    model's tip at the *effective* chamber pressures, which follow the true ones through a
+    first-order lag of ``mechanical_time_constant`` [s] (as :class:`ArmBench` does).
 
     Parameters
     ----------
@@ -331,6 +361,9 @@ class ChamberBench(_PlantBench):
     conductance_spread : relative spread of the chambers' valve conductances (0 = identical).
     seed : int, seeds the conductance spread and the sensor noise; same seed, same readings.
     robot : str, name reported in diagnostics.
+    tip_model : optional callable, chamber pressures (N,) [Pa] -> tip (3,) [m], base frame.
+    mechanical_time_constant : s, the lag of the effective pressures (with ``tip_model``).
+    base_offset : (x, y) [m] added to the true tip (a mounting error).
 
     """
 
@@ -338,12 +371,22 @@ class ChamberBench(_PlantBench):
 
     def __init__(self, chambers, pneumatics: PneumaticParams | None = None,
                  pressure_sensor: SensorParams | None = None, oversample: int = 8,
-                 conductance_spread: float = 0.0, seed: int = 0, robot: str = 'chambers'
-                 ) -> None:
+                 conductance_spread: float = 0.0, seed: int = 0, robot: str = 'chambers',
+                 tip_model=None, mechanical_time_constant: float = 0.1,
+                 base_offset=(0.0, 0.0)) -> None:
         self._arguments = {'chambers': chambers, 'pneumatics': pneumatics,
                            'pressure_sensor': pressure_sensor, 'oversample': oversample,
                            'conductance_spread': conductance_spread, 'seed': seed,
-                           'robot': robot}
+                           'robot': robot, 'tip_model': tip_model,
+                           'mechanical_time_constant': mechanical_time_constant,
+                           'base_offset': base_offset}
+        if not (math.isfinite(mechanical_time_constant) and mechanical_time_constant > 0):
+            raise ValueError('mechanical_time_constant must be a finite number > 0, got '
+                             f'{mechanical_time_constant!r}')
+        self.tip_model = tip_model
+        self.time_constant = float(mechanical_time_constant)
+        self.base_offset = np.zeros(3)
+        self.base_offset[:2] = np.asarray(base_offset, dtype=float).reshape(2)
         names = tuple(str(name) for name in chambers)
         if not names:
             raise ValueError('a chamber bench needs at least one chamber')
@@ -362,6 +405,7 @@ class ChamberBench(_PlantBench):
         self.pressure_sensor = Sensor(pressure_sensor or board_pressure_sensor_params(
             self.plant.params.supply_pressure), seed=sensor_seed)
         self._duty = np.zeros(self.n_valves)
+        self._effective = np.zeros(self.n_valves)  # Pa, what the elastomer feels (tip_model)
 
     @classmethod
     def from_profile(cls, profile: Mapping[str, Any], seed: int = 0) -> 'ChamberBench':
@@ -402,8 +446,7 @@ class ChamberBench(_PlantBench):
             sensor = board_pressure_sensor_params(pneumatics.supply_pressure, noise)
         return cls(chambers, pneumatics, pressure_sensor=sensor,
                    oversample=sim.oversample, conductance_spread=sim.conductance_spread,
-                   seed=seed,
-                   robot=robot)
+                   seed=seed, robot=robot, **_true_tip(profile, model, sim))
 
     @property
     def true_pressure(self) -> np.ndarray:
@@ -419,6 +462,15 @@ class ChamberBench(_PlantBench):
         bounds = np.round(np.linspace(0, total, self.oversample + 1)).astype(int)
         readings = np.zeros(self.n_valves)
         for n_steps in np.diff(bounds):
-            readings += self.pressure_sensor.measure(self.plant.advance(n_steps * plant_step))
+            true = self.plant.advance(n_steps * plant_step)
+            readings += self.pressure_sensor.measure(true)
+            if self.tip_model is not None:  # exact first-order lag over the sub-step
+                decay = 1.0 - math.exp(-n_steps * plant_step / self.time_constant)
+                self._effective += decay * (true - self._effective)
+        tip = None
+        if self.tip_model is not None:
+            x, y, z = np.asarray(self.tip_model(self._effective.copy()), dtype=float).reshape(3) \
+                + self.base_offset
+            tip = (float(x), float(y), float(z), 0.0)
         return BenchReading(time=self.plant.time, pressure=readings / self.oversample,
-                            joint_names=self.joint_names, joint_positions=np.zeros(0))
+                            joint_names=self.joint_names, joint_positions=np.zeros(0), tip=tip)

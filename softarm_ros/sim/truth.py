@@ -68,6 +68,21 @@ def true_arm_section(arm: Mapping[str, Any], truth: TruthParams | None) -> dict:
     return out
 
 
+def true_segment_section(segment: Mapping[str, Any], truth: TruthParams | None) -> dict:
+    """
+    Return the true Timoshenko segment's section: E and G times ``stiffness_scale``.
+
+    Both moduli scale together (the same rubber, stiffer: G = E / 3 stays true).
+    """
+    out = dict(segment)
+    if truth is None or truth.stiffness_scale == 1.0:
+        return out
+    for name in ('youngs_modulus', 'shear_modulus'):
+        if name in out:
+            out[name] = float(out[name]) * truth.stiffness_scale
+    return out
+
+
 class SimulatedTracker:
     """
     Tip measurements [m] from the true tip: sampled, noisy, late, sometimes lost.
