@@ -231,3 +231,17 @@ def test_bad_settings_raise():
         _feedback(delay=-1.0)
     with pytest.raises(ValueError):
         TipCorrectionParams(fine_gain=0.0)
+
+
+def test_an_unmet_correction_leaves_the_prediction_on_the_setpoint_in_force():
+    """A posted target the solver could not meet is not predicted as a move still to come."""
+    fb = _feedback(time_constant=0.2)
+    fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=-10.0)
+    posted = None
+    for k in range(30):
+        posted = fb.measure([0.098, 0.0], k / 60.0, k / 60.0) if posted is None else posted
+    assert posted is not None
+    fb.unmet()
+    fb.measure([0.098, 0.0], 0.6, 0.6)
+    np.testing.assert_allclose(fb.pending, [0.0, 0.0], atol=1e-12)  # the arm is where it was
+    assert fb.saturated

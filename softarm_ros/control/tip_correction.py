@@ -223,6 +223,7 @@ class CorrectedGoal:
         self._predicted: np.ndarray | None = None  # model tip [m] through the actuator lag
         self._predicted_wall: float | None = None  # receiver time [s] of _predicted
         self._seen: np.ndarray | None = None  # the tip measured before the first goal [m]
+        self._solved: np.ndarray | None = None  # model tip [m] of the last published setpoint
 
     @property
     def correction(self) -> np.ndarray:
@@ -251,6 +252,7 @@ class CorrectedGoal:
             self._predicted = tip.copy() if self._seen is None else self._seen.copy()
             self._predicted_wall = float(wall)
         self._commanded = tip
+        self._solved = tip.copy()  # the model's tip with the setpoint actually published
 
     def reset(self) -> None:
         """Forget the correction."""
@@ -273,8 +275,14 @@ class CorrectedGoal:
         self._posted = self.goal + self.corrector.correction
 
     def unmet(self) -> None:
-        """Record that the last corrected target could not be solved (anti-windup)."""
+        """
+        Record that the last corrected target could not be solved (anti-windup).
+
+        The setpoint in force stays: so does the prediction's commanded tip.
+        """
         self.saturated = True
+        if self._solved is not None:
+            self._commanded = self._solved.copy()
 
     def measure(self, point, stamp: float, wall: float) -> np.ndarray | None:
         """

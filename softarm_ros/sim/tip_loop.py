@@ -149,8 +149,11 @@ def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
             if inflight is not None and inflight[0] <= t + 1e-12:
                 _, outcome, new = inflight
                 inflight = None
-                if outcome.setpoint is not None and np.array_equal(feedback.goal, goal):
-                    publish(outcome, goal, new)
+                if np.array_equal(feedback.goal, goal):
+                    if outcome.setpoint is not None:
+                        publish(outcome, goal, new)
+                    else:  # as ik_node: the correction may only shrink, the setpoint stays
+                        feedback.unmet()
                 if waiting is not None:
                     inflight, waiting = solve_correction(waiting), None
             for sampled, point in tracker.due(t):
