@@ -57,17 +57,13 @@ class TipLoopRun:
     """
     What one run did, a sample per simulation step.
 
-    t (T,) [s], true tip (T, D) [m], goal index (T,), correction (T, D) [m], pending move
-    (T, D) [m], gate closed (T,), chamber setpoints (T, n) [Pa].
+    t (T,) [s], true tip (T, D) [m], goal index (T,), correction (T, D) [m].
     """
 
     t: list = field(default_factory=list)
     tip: list = field(default_factory=list)
     goal: list = field(default_factory=list)
     correction: list = field(default_factory=list)
-    pending: list = field(default_factory=list)
-    settling: list = field(default_factory=list)
-    setpoint: list = field(default_factory=list)
 
     def arrays(self):
         return (np.asarray(self.t), np.asarray(self.tip), np.asarray(self.goal),
@@ -140,9 +136,6 @@ def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
             run.tip.append(tip)
             run.goal.append(k)
             run.correction.append(feedback.correction.copy())
-            run.pending.append(feedback.pending.copy())
-            run.settling.append(feedback.settling)
-            run.setpoint.append(setpoint.copy())
             if not settings.closed_loop:
                 continue
             tracker.advance(before, t, tip)
