@@ -61,14 +61,17 @@ class CpuBurners:
 
 def flood_goals(rate: float, duration: float, final=None, seed: int = 0,
                 namespace: str = '/softarm', workspace=ARM_WORKSPACE,
-                wait_for_subscriber: float = 30.0) -> dict:
+                wait_for_subscriber: float = 30.0, settle: float = 0.0) -> dict:
     """
     Publish random ``tip_goal`` messages at ``rate`` [1/s] for ``duration`` [s].
 
     Goals are uniform in ``workspace`` = (x_min, x_max, y_min, y_max) [m], z = 0, frame
     ``softarm_base``. ``final`` (x, y) [m], if given, is published last. Waits up to
-    ``wait_for_subscriber`` s for ik_node first. Returns counts and the flood's monotonic start
-    and end times [s].
+    ``wait_for_subscriber`` s for ik_node first, then ``settle`` s more, so that the flood
+    starts after this process's participant has been discovered (a participant joining the
+    domain can hold a publish in every other process for ~0.35 s: docs/architecture.md,
+    "A new participant"). Returns counts, the monotonic time the subscriber matched
+    (``joined``) and the flood's monotonic start and end times [s].
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     from geometry_msgs.msg import PointStamped
@@ -86,6 +89,8 @@ def flood_goals(rate: float, duration: float, final=None, seed: int = 0,
         deadline = time.monotonic() + wait_for_subscriber
         while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.05)
+        joined = time.monotonic()
+        time.sleep(max(0.0, settle))
         msg = PointStamped()
         msg.header.frame_id = BASE_FRAME
         x_min, x_max, y_min, y_max = workspace
@@ -109,7 +114,8 @@ def flood_goals(rate: float, duration: float, final=None, seed: int = 0,
             pub.publish(msg)
             time.sleep(0.5)  # a reliable publisher hands the last goal over before it goes
         return {'sent': sent, 'final': list(final) if final is not None else None,
-                'start': start, 'end': flood_end, 'rate': sent / max(flood_end - start, 1e-9)}
+                'joined': joined, 'start': start, 'end': flood_end,
+                'rate': sent / max(flood_end - start, 1e-9)}
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
@@ -202,6 +208,8 @@ def main(argv=None) -> int:
                        help='goal published after the flood [m]')
     flood.add_argument('--seed', type=int, default=0)
     flood.add_argument('--namespace', default='/softarm')
+    flood.add_argument('--settle', type=float, default=0.0, metavar='S',
+                       help='seconds to wait after ik_node matched before the flood starts')
     goals = sub.add_parser('goals', help='publish goals in turn, each held for a while')
     goals.add_argument('--goal', type=float, nargs=2, action='append', metavar=('X', 'Y'),
                        required=True, help='a goal [m]; repeat for more')
@@ -238,7 +246,7 @@ def main(argv=None) -> int:
         return 0
     if args.what == 'flood':
         result = flood_goals(args.rate, args.duration, final=args.final, seed=args.seed,
-                             namespace=args.namespace)
+                             namespace=args.namespace, settle=args.settle)
         print(json.dumps(result), flush=True)
     return 0
 
