@@ -9,6 +9,12 @@ three conditions: idle, a 1 kHz flood of random tip goals (a separate process,
 the same run: the same stack with every node on one executor thread (``--single-executor``),
 the layout before the valve path got a thread of its own.
 
+Participant joins: a short-lived process (one node, a ``tip_goal`` publisher, one goal a
+second for 1 s) joins the stack's domain again and again; the largest ``valve_command`` gap
+while each one lives, against windows of the same length with nobody joining (baseline, same
+run). A participant's discovery can hold a publish of the stack for ~0.35 s
+(docs/architecture.md, "A new participant").
+
 CPU at rest: the stack's processor time over a window with no goal (``/proc/PID/stat``,
 percent of one core), for ``--port`` on the simulated Arduino (the board process measured
 apart) and for ``--sim``.
@@ -79,6 +85,47 @@ def _gaps(quick: bool) -> list[dict]:
     return rows
 
 
+JOIN_WINDOW_PAUSE = 0.3  # s between one joining process's exit and the next one's start
+GAP_BOUND = 0.1  # s, three report periods: the valve path's stated largest gap
+
+
+def _join_row(case: str, gaps: np.ndarray) -> dict:
+    return {'case': case, 'windows': int(len(gaps)),
+            'windows_over_100ms': int(np.sum(gaps > GAP_BOUND)),
+            'median_max_gap_s': float(np.median(gaps)), 'worst_max_gap_s': float(gaps.max())}
+
+
+def _joins(quick: bool) -> list[dict]:
+    """Largest valve_command gap per window: a participant joining vs nobody joining."""
+    count = 5 if quick else 40
+    probe = ArrivalProbe('bench_valve_probe', ['valve_command'])
+    stack = bringup(PROFILE, '--sim')
+    joins, quiet = [], []
+    try:
+        probe.wait_for('valve_command', 30)
+        for _ in range(count):
+            start = time.monotonic()
+            subprocess.run([sys.executable, '-m', 'softarm_ros.bench._load', 'flood', '--rate',
+                            '1', '--duration', '1.0'], capture_output=True, timeout=120)
+            joins.append((start, time.monotonic()))
+            time.sleep(JOIN_WINDOW_PAUSE)
+        length = float(np.median([b - a for a, b in joins]))
+        for _ in range(max(3, count // 4)):
+            start = time.monotonic()
+            time.sleep(length)
+            quiet.append((start, time.monotonic()))
+    finally:
+        stop(stack)
+        probe.close()
+    arrivals = np.array(probe.arrivals['valve_command'])
+
+    def largest(windows) -> np.ndarray:
+        return np.array([_period_row('', arrivals, a, b)['max_gap_s'] for a, b in windows])
+
+    return [_join_row('valve_command, --sim, no participant joining (baseline)', largest(quiet)),
+            _join_row('valve_command, --sim, a participant joining per window', largest(joins))]
+
+
 def _cpu(quick: bool) -> list[dict]:
     duration = 5.0 if quick else 20.0
     rows = []
@@ -124,7 +171,7 @@ def run(quick: bool) -> list[dict]:
 
     ensure_network_env(private_domain=True)
     load = os.getloadavg()[0]
-    rows = _gaps(quick) + _cpu(quick)
+    rows = _gaps(quick) + _joins(quick) + _cpu(quick)
     for row in rows:
         row['load_before'] = round(load, 2)
     return rows
