@@ -9,7 +9,8 @@ exceeds three report periods, the board never vents on its watchdog, and the las
 reached (true tip within 1 mm) within 5 s of the flood's end.
 
 The flood starts 4 s after the flood process's participant matched ik_node, and the bounds
-apply to the flood: a participant joining the domain is a different cause (it can hold a
+apply from the flood's start on (no watchdog vent until the final goal's 5 s are over): a
+participant joining the domain is a different cause (it can hold a
 publish of any rclpy process for ~0.35 s, in a few joins in a hundred; docs/architecture.md,
 "A new participant"). What the valve path did while the flood process joined is printed.
 
@@ -56,8 +57,9 @@ REACH_WITHIN = 5.0  # s after the flood's end
 REACH_HOLD = 0.5  # s the tip must stay within tolerance
 UNREACHABLE_GOALS = [(0.10, -0.04), (0.09, -0.03), (0.11, -0.05), (0.08, -0.02), (0.10, -0.03)]
 STARTUP_TIMEOUT = 60.0  # s, wall
-# s between the flood process matching ik_node and its first goal: longer than Fast DDS's 3 s
-# participant announcement period, after which the join's stall was never seen to come.
+# s between the flood process matching ik_node and its first goal: the join's stall came
+# 0-1.3 s after the match in every run seen, and this is longer than Fast DDS's 3 s participant
+# announcement period too.
 JOIN_SETTLE = 4.0
 
 
@@ -146,7 +148,7 @@ def _run_flood(mode: tuple, truth_of, watchdog_vents, ros: RosHarness, pressures
         assert report['sent'] >= 0.9 * FLOOD_RATE * FLOOD_DURATION, report
         wait_until(lambda: time.monotonic() > end + REACH_WITHIN, REACH_WITHIN + 5, 'the end')
         reached = _reached(truth_of(), FINAL_GOAL, end, REACH_WITHIN)
-        vents = [(t, v) for t, v in watchdog_vents() if start <= t <= end]
+        vents = [(t, v) for t, v in watchdog_vents() if t >= start]
     finally:
         gc.enable()
         rc, err = _stop(stack)
