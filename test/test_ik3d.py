@@ -252,10 +252,11 @@ def test_replay_check_resolves_segment_goals_by_ik_node_rules():
     header = SimpleNamespace(frame_id='softarm_base', stamp=SimpleNamespace(sec=1, nanosec=0))
     report = CheckReport()
     replay.goal(report, SimpleNamespace(point=point, header=header), 1.0)
-    expected = replay.pending[1]
+    expected = replay.pending.expected
     assert expected.shape == (3,)
     assert np.linalg.norm(segment_tip(expected) - goal) <= 1e-3
     replay.setpoint(report, SimpleNamespace(data=list(expected + 1e4)), 1.1)
+    replay.finish(report)  # judged once what followed the goal is in
     assert len(report.mismatches) == 1
 
 

@@ -37,7 +37,7 @@ def copy_bag(src, dst, edit=None):
     Return a copy of a bag, message by message.
 
     ``edit(topic, index, data) -> data`` may change the serialized bytes of the index-th message of
-    a topic.
+    a topic (``None`` leaves the message out).
     """
     reader = BagReader(src)
     topics = reader.topics()
@@ -51,8 +51,9 @@ def copy_bag(src, dst, edit=None):
         data = message.data
         if edit is not None:
             data = edit(message.topic, counts[message.topic], data)
-        writer.write(message.topic, data, message.log_time)
         counts[message.topic] += 1
+        if data is not None:
+            writer.write(message.topic, data, message.log_time)
     writer.close()
     return dst
 
@@ -79,8 +80,15 @@ def test_check_reproduces_the_short_recording_and_reports_a_corrupted_pressure(t
 
     recording = arm_recording(12.0, goals=2)
     status, clean = check_json(recording.bag)
-    assert status == 0 and clean['ok'] and clean['largest_tip_difference'] <= 1e-9
+    assert status == 0 and clean['ok'], clean['mismatches'][:5]
+    assert clean['largest_tip_difference'] <= 1e-9
     assert clean['tips_checked'] == clean['tips'] > 200
+    # ik_node says, per goal, whether its deadline stopped the solve (the check relies on it)
+    reports = [{kv.key: kv.value for kv in s.values}
+               for m in BagReader(recording.bag).messages(['/diagnostics'], decode=True)
+               for s in m.decoded.status
+               if s.name.endswith('ik_node') and s.message == 'goal accepted']
+    assert reports and all(r['deadline_stopped'] in ('True', 'False') for r in reports)
     # A reading a tip was computed from, and unlike every other the check may try for it
     # (the 10-bit ADC makes repeated readings common: a repeat would reproduce the tip).
     messages = list(BagReader(recording.bag).messages(['/softarm/pressure'], decode=True))
@@ -165,9 +173,111 @@ def test_goals_of_a_closed_loop_session_are_counted_not_compared():
     goal.point.x, goal.point.y = 0.1245, -0.0592  # the model tip at (20, -20) kPa
     ik.goal(report, goal, 1.0)
     ik.setpoint(report, Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0]), 1.1)  # not the solution
+    ik.finish(report)
     assert len(report.mismatches) == 1 and report.closed_loop_goals == 0
     ik.measured()
     ik.goal(report, goal, 2.0)
     ik.setpoint(report, Float64MultiArray(data=[1.0, 0.0, 2.0, 0.0]), 2.1)  # corrected
     ik.finish(report)
     assert len(report.mismatches) == 1 and report.closed_loop_goals == 1 and report.goals == 2
+
+
+GOAL = (0.1245, -0.0592)  # m: the model tip at (20, -20) kPa, reachable
+
+
+def _goal_message(x, y):
+    from geometry_msgs.msg import PointStamped
+
+    goal = PointStamped()
+    goal.header.frame_id = 'softarm_base'
+    goal.point.x, goal.point.y = x, y
+    return goal
+
+
+def _ik_report(goal, message='goal accepted', **values):
+    """Return ik_node's /diagnostics report on ``goal``, as the node formats it (6 digits)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    items = {'last_goal': '[' + ', '.join(f'{v:.6g}' for v in (*goal, 0.0)) + ']', **values}
+    return DiagnosticArray(status=[DiagnosticStatus(
+        name='softarm/ik_node', message=message,
+        values=[KeyValue(key=k, value=str(v)) for k, v in items.items()])])
+
+
+def _replay():
+    from softarm_ros.profile import load_profile
+    from softarm_ros.recording.check import _IkReplay, CheckReport
+
+    return _IkReplay(load_profile('two_segment_arm'), {}, pressure_tolerance=1e-3), CheckReport()
+
+
+def _hurried_setpoint():
+    """Return a setpoint for GOAL the rule accepts, not the unhurried solve's (50x coarser)."""
+    from softarm_ros.ik import GoalSolver
+
+    ik, _ = _replay()
+    exact = ik.solver.solve(GOAL).setpoint
+    coarse = GoalSolver(ik.solver.arm, ik.solver.tip_force, ik.solver.max_pressure,
+                        ik.solver.tolerance, 5e-4).solve(GOAL).setpoint
+    assert np.max(np.abs(np.subtract(coarse, exact))) > 1.0  # Pa: it does differ
+    return coarse
+
+
+@pytest.mark.parametrize('stopped, values, mismatch', [
+    (True, {'deadline_stopped': True}, None),
+    (False, {'deadline_stopped': False}, 'differs by'),
+    (True, {'solve_time': 0.15}, None),  # a bag from before deadline_stopped: its solve time
+], ids=['deadline-stopped', 'not-stopped', 'older-bag'])
+def test_a_deadline_stopped_goal_is_judged_by_its_tip(stopped, values, mismatch):
+    """
+    A solve ik_node's deadline stopped has a load-dependent answer: judged by the acceptance rule.
+
+    Truth: the acceptance rule on the forward model. A coarser solution of a reachable goal
+    (its tip within the 1 mm tolerance, its pressures other than the unhurried solve's by more
+    than 1 Pa) is accepted when ik_node reported the deadline stopped the solve (and becomes
+    the warm start, so the next goal replays from where ik_node's did), a mismatch otherwise.
+    """
+    from softarm_ros.ik.goal import GoalSolver
+
+    ik, report = _replay()
+    setpoint = _hurried_setpoint()
+    ik.goal(report, _goal_message(*GOAL), 1.0)
+    ik.setpoint(report, Float64MultiArray(data=setpoint), 1.05)
+    ik.diagnostics(_ik_report((0.0, 0.0), deadline_stopped=True))  # another goal's: ignored
+    ik.diagnostics(_ik_report(GOAL, **values))
+    ik.finish(report)
+    assert report.deadline_goals == int(stopped)
+    if mismatch is None:
+        assert report.ok, [m.message for m in report.mismatches]
+        assert isinstance(ik.solver, GoalSolver)
+        np.testing.assert_array_equal(ik.solver.warm_start, ik.solver.solution_of(setpoint))
+    else:
+        assert [m.kind for m in report.mismatches] == ['ik']
+        assert mismatch in report.mismatches[0].message
+
+
+def test_a_deadline_stopped_setpoint_the_rule_refuses_is_a_mismatch():
+    """Truth: the forward model at no pressure puts the tip ~30 mm from GOAL (tolerance 1 mm)."""
+    ik, report = _replay()
+    ik.goal(report, _goal_message(*GOAL), 1.0)
+    ik.setpoint(report, Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0]), 1.05)
+    ik.diagnostics(_ik_report(GOAL, deadline_stopped=True))
+    ik.finish(report)
+    assert report.deadline_goals == 1 and len(report.mismatches) == 1
+    assert 'not acceptable' in report.mismatches[0].message
+    assert 'from the goal' in report.mismatches[0].message
+
+
+def test_a_goal_refused_for_the_deadline_is_no_mismatch_and_keeps_the_warm_start():
+    """Truth: ik_node keeps its warm start when it refuses a goal; so does the replay."""
+    ik, report = _replay()
+    ik.goal(report, _goal_message(0.1, -0.07), 0.5)
+    ik.setpoint(report, Float64MultiArray(data=ik.pending.expected.tolist()), 0.55)
+    ik.finish(report)
+    before = ik.solver.warm_start.copy()
+    ik.goal(report, _goal_message(*GOAL), 1.0)  # live: refused, the deadline stopped it
+    ik.diagnostics(_ik_report(GOAL, 'goal unreachable: not reached within the 0.1 s deadline',
+                              deadline_stopped=True))
+    ik.finish(report)
+    assert report.ok and report.deadline_goals == 1 and report.goals == 2
+    np.testing.assert_array_equal(ik.solver.warm_start, before)

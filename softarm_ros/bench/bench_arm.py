@@ -134,7 +134,7 @@ def bench_ik_deadline(quick):
     bounds). Worst case reported beside median and p99.
     """
     from softarm_ros.ik import solve_tip_ik
-    from softarm_ros.nodes.ik_node import DEFAULT_DEADLINE
+    from softarm_ros.ik.goal import DEFAULT_DEADLINE
 
     node_tolerance = 1e-3  # m, ik_node's default tolerance: what it publishes
 

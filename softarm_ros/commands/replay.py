@@ -64,6 +64,7 @@ def run_check(args: argparse.Namespace) -> int:
                     'tips_checked': report.tips_checked,
                     'largest_tip_difference': report.largest_tip_difference,
                     'goals': report.goals, 'closed_loop_goals': report.closed_loop_goals,
+                    'deadline_goals': report.deadline_goals,
                     'setpoints': report.setpoints,
                     'matched_inputs': report.matched_inputs,
                     'mismatches': mismatches, 'ok': report.ok})
@@ -73,6 +74,7 @@ def run_check(args: argparse.Namespace) -> int:
                      ['largest tip difference [m]', f'{report.largest_tip_difference:.3g}'],
                      ['goals / setpoints', f'{report.goals} / {report.setpoints}'],
                      ['closed-loop goals (not compared)', report.closed_loop_goals],
+                     ['deadline-stopped goals (judged by their tip)', report.deadline_goals],
                      ['mismatches', len(report.mismatches)]])
         for m in report.mismatches:
             print(f'mismatch ({m.kind}) at t={m.time:.3f} s: {m.message}')

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from softarm_ros.ik.tip import IkResult, solve_tip_ik
 from softarm_ros.ik.tip3d import solve_extensor_arm_ik, solve_segment_ik
-from softarm_ros.models.chambers import chamber_setpoints
+from softarm_ros.models.chambers import chamber_setpoints, segment_pressures
 from softarm_ros.models.discretized import PlanarArm
 from softarm_ros.models.extensor import ExtensorArm, ExtensorMuscle
 from softarm_ros.models.timoshenko import TimoshenkoSegment
@@ -38,6 +38,13 @@ CORRECTION_DAMPING = 0.02
 #: arm): 5 % (3.1 kPa at 62 kPa), so a correction never jumps across a fold of the reachable
 #: set onto the other bending branch.
 CORRECTION_TRUST_REGION = 0.05
+
+#: wall s per goal (ik_node's ``deadline`` parameter): short, so an unreachable goal is
+#: answered fast. 200 random reachable goals solved cold took 16 ms median, 75 ms worst of
+#: processor time, and came within the 1 mm tolerance after 34 ms at worst (softarm bench
+#: --only arm), so the solver may wait for a core for two thirds of the deadline before a
+#: reachable goal is refused.
+DEFAULT_DEADLINE = 0.1
 
 #: Profile section -> robot with a tip-goal model, in order of precedence.
 GOAL_MODELS = {'arm': 'two_segment_arm', 'timoshenko': 'timoshenko_segment',
@@ -212,12 +219,7 @@ class GoalSolver:
         else:
             result = solve_extensor_arm_ik(self.arm, target, **common)
         pressures = np.asarray(result.pressures, dtype=float).reshape(-1)
-        limit = self.max_pressure * (1 + 1e-9)
-        if self.dimensions == 2:
-            safe = np.all(np.isfinite(pressures)) and np.all(np.abs(pressures) <= limit)
-        else:
-            safe = np.all(np.isfinite(pressures)) and np.all((pressures >= 0.0)
-                                                             & (pressures <= limit))
+        safe = self._safe(pressures)
         # Reached within the published tolerance by a converged model: accepted even when the
         # solver stopped (deadline) short of its own finer ik_tolerance.
         near = float(result.error) <= self.tolerance
@@ -227,3 +229,49 @@ class GoalSolver:
         self.warm_start = pressures
         setpoint = chamber_setpoints(pressures) if self.dimensions == 2 else pressures
         return GoalOutcome(setpoint.tolist(), result, '')
+
+    def _safe(self, pressures: np.ndarray) -> bool:
+        """Finite and within the bounds: |p| (planar, signed) or 0..max (3-D) [Pa]."""
+        limit = self.max_pressure * (1 + 1e-9)
+        if not np.all(np.isfinite(pressures)):
+            return False
+        if self.dimensions == 2:
+            return bool(np.all(np.abs(pressures) <= limit))
+        return bool(np.all((pressures >= 0.0) & (pressures <= limit)))
+
+    def solution_of(self, setpoint) -> np.ndarray:
+        """Return the solver's pressures behind a published setpoint (exact: the inverse split)."""
+        values = np.asarray(setpoint, dtype=float).reshape(-1)
+        return segment_pressures(values) if self.dimensions == 2 else values
+
+    def judge_setpoint(self, target, setpoint) -> str:
+        """
+        Why ``setpoint`` would not be accepted for ``target`` by :meth:`solve`'s rule, or ''.
+
+        The rule for a solution found some other way (a recorded one that a deadline stopped):
+        safe pressures at which the forward model converges and puts the tip within
+        :attr:`tolerance` of the target. On '' the solution becomes the warm start, as after
+        :meth:`solve`.
+        """
+        values = np.asarray(setpoint, dtype=float).reshape(-1)
+        size = 2 * self.arm.n_segments if self.dimensions == 2 else \
+            (3 if isinstance(self.arm, TimoshenkoSegment) else 4)
+        if values.shape != (size,):
+            return f'{values.size} setpoints, the model has {size} chambers'
+        pressures = self.solution_of(values)
+        if not self._safe(pressures):
+            return f'pressures {pressures.tolist()} Pa are not within the bounds'
+        target = np.asarray(tuple(target)[:self.dimensions], dtype=float)
+        if self.dimensions == 2:
+            shape = self.arm.solve(pressures, self.tip_force)
+            if not shape.success:
+                return 'the forward model does not converge at these pressures'
+            tip = np.asarray(shape.tip[:2], dtype=float)
+        else:
+            tip = _forward_tip(self.arm, pressures)
+        miss = float(np.linalg.norm(tip - target))
+        if not miss <= self.tolerance:
+            return (f'the model puts the tip {miss:.3g} m from the goal '
+                    f'(tolerance {self.tolerance} m)')
+        self.warm_start = pressures
+        return ''

@@ -57,7 +57,9 @@ class IkResult:
     angles: (N,) element angles [rad] of the arm at ``pressures`` (pass the whole result as
     the next ``warm_start`` to also reuse the shape); converged: the forward model converged
     at ``pressures`` (so ``tip`` and ``error`` are the model's); timed_out: the deadline ended
-    the search (``pressures`` is where it was, not a minimum of the error).
+    the search short of the target (``pressures`` is where it was, not a minimum of the error);
+    deadline_stopped: the deadline ended the search, reached or not -- the result may then
+    differ from an unhurried solve's (``replay --check`` compares such a goal by its tip).
     """
 
     pressures: np.ndarray
@@ -70,6 +72,7 @@ class IkResult:
     angles: np.ndarray = None
     converged: bool = True
     timed_out: bool = False
+    deadline_stopped: bool = False
 
 
 def _finite_vector(value, name: str, length: int | None = None) -> np.ndarray:
@@ -282,7 +285,8 @@ def solve_tip_ik(arm: PlanarArm, target, tip_force=(0.0, 0.0),
     return IkResult(pressures=u * bound, tip=tuple(float(v) for v in tj.tip), error=err,
                     heading_error=herr, success=bool(reached), iterations=problem.evaluations,
                     reason=reason, angles=tj.shape.angles, converged=bool(tj.shape.success),
-                    timed_out=bool(out_of_time and not reached))
+                    timed_out=bool(out_of_time and not reached),
+                    deadline_stopped=out_of_time)
 
 
 def _wrap(angle: float) -> float:

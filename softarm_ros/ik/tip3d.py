@@ -441,7 +441,8 @@ def _run(problem: _Problem, starts, max_evaluations: int, least_pressure: bool,
         reason = f'unreachable within 0 <= p <= max_pressure: {miss}'
     return IkResult(pressures=u * problem.bound, tip=tuple(float(v) for v in tip), error=err,
                     heading_error=0.0, success=bool(reached), iterations=problem.evaluations,
-                    reason=reason, angles=None, timed_out=bool(out_of_time and not reached))
+                    reason=reason, angles=None, timed_out=bool(out_of_time and not reached),
+                    deadline_stopped=out_of_time)
 
 
 def solve_segment_ik(model: TimoshenkoSegment, target, max_pressure=None, warm_start=None,

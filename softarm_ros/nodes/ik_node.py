@@ -38,7 +38,7 @@ import time
 
 from geometry_msgs.msg import PointStamped
 from softarm_ros.control.tip_correction import BACK_CALCULATE, CorrectedGoal, TipCorrectionParams
-from softarm_ros.ik.goal import validate_goal
+from softarm_ros.ik.goal import DEFAULT_DEADLINE, validate_goal
 from softarm_ros.ik.process import SOLVER_NICE, SolverDied, SolverProcess, SolverSettings
 from softarm_ros.nodes.base import BASE_FRAME, SoftarmNode
 from softarm_ros.nodes.diagnostics import ERROR, OK, WARN
@@ -52,11 +52,6 @@ __all__ = ['IkNode', 'validate_goal', 'main']
 
 DIAGNOSTIC_PERIOD = 1.0  # s
 DEFAULT_WORKSPACE = [-0.02, 0.16, -0.16, 0.16]  # m, [x_min, x_max, y_min, y_max] (planar arm)
-# wall s per goal: short, so an unreachable goal is answered fast. 200 random reachable goals
-# solved cold took 16 ms median, 75 ms worst of processor time, and came within the 1 mm
-# tolerance after 34 ms at worst (softarm bench --only arm), so the solver may wait for a core
-# for two thirds of the deadline before a reachable goal is refused.
-DEFAULT_DEADLINE = 0.1
 REJECT_REPORT_INTERVAL = 0.05  # s: rejected goals faster than this are counted, not each sent
 LOG_THROTTLE = 1.0  # s between repeated warnings of one kind
 TRACKER_CHECK_PERIOD = 0.1  # s between checks that tip_measurement is still coming
@@ -334,7 +329,8 @@ class IkNode(SoftarmNode):
             self.diagnostics.count('unreachable_goals')
             self.diagnostics.report(ERROR, f'goal unreachable: {outcome.reason}',
                                     last_goal=list(goal), ik_error=float(result.error),
-                                    iterations=int(result.iterations), solve_time=solve_time)
+                                    iterations=int(result.iterations), solve_time=solve_time,
+                                    deadline_stopped=bool(result.deadline_stopped))
             self.get_logger().warning(f'goal {goal} unreachable: {outcome.reason}',
                                       throttle_duration_sec=LOG_THROTTLE)
             return
@@ -348,6 +344,7 @@ class IkNode(SoftarmNode):
         self.diagnostics.report(OK, 'goal accepted', last_goal=list(goal),
                                 ik_error=float(result.error), iterations=int(result.iterations),
                                 solve_time=solve_time,
+                                deadline_stopped=bool(result.deadline_stopped),
                                 **{'segment_pressures' if self.dimensions == 2
                                    else 'chamber_pressures': result.pressures.tolist()})
 

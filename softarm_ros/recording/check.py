@@ -18,7 +18,11 @@ the solver's 1e-10 rad, far below the default 1e-9 m.
 IK. Goals (``tip_goal``) are validated and solved in recorded order with ik_node's rules and
 parameters, warm-started from the last accepted solution; an accepted goal must be followed
 (before the next goal) by a recorded ``pressure_setpoint`` equal within
-``pressure_tolerance`` [Pa], a refused one by none. Once a ``tip_measurement`` is recorded
+``pressure_tolerance`` [Pa], a refused one by none. A goal whose live solve ik_node's deadline
+stopped (its ``/diagnostics`` report says ``deadline_stopped``) got an answer that depended on
+the machine's load: its recorded setpoint is judged by the acceptance rule instead (the model's
+tip within ik_node's tolerance of the goal) and becomes the warm start, a refusal is no
+mismatch; such goals are counted (``deadline_goals``). Once a ``tip_measurement`` is recorded
 (and ik_node's ``closed_loop`` was not off), the setpoints depend on the tracker through the
 closed loop's correction: those goals are counted (``closed_loop_goals``), not compared.
 """
@@ -70,6 +74,7 @@ class CheckReport:
     largest_tip_difference: float = 0.0
     goals: int = 0
     closed_loop_goals: int = 0  # goals after the first tip_measurement: not compared
+    deadline_goals: int = 0  # goals whose live solve the deadline stopped: judged by their tip
     setpoints: int = 0
     mismatches: list = field(default_factory=list)
     matched_inputs: list = field(default_factory=list)  # per checked tip: (tip idx, pressure idx)
@@ -131,6 +136,7 @@ def check_bag(path, config: str | None = None, tolerance: float = TOLERANCE,
     pressure_topic, tip_topic = topic('pressure'), topic('tip_pose')
     goal_topic, setpoint_topic = topic('tip_goal'), topic('pressure_setpoint')
     measurement_topic = topic('tip_measurement')
+    diagnostics_topic = topic('/diagnostics')
     if pressure_topic is None or tip_topic is None:
         raise ValueError(f'{reader.path}: needs recorded pressure and tip_pose topics, has '
                          f'{sorted(topics)}')
@@ -141,7 +147,7 @@ def check_bag(path, config: str | None = None, tolerance: float = TOLERANCE,
     ik = _IkReplay(profile, nodes.get('ik_node', {}), pressure_tolerance) \
         if goal_topic and any(name in profile for name in GOAL_MODELS) else None
     wanted = [t for t in (pressure_topic, tip_topic, goal_topic, setpoint_topic,
-                          measurement_topic) if t]
+                          measurement_topic, diagnostics_topic if ik is not None else None) if t]
     recent: deque = deque()
     pending: deque = deque()  # tips waiting for the readings recorded just after them
     start = None
@@ -177,6 +183,8 @@ def check_bag(path, config: str | None = None, tolerance: float = TOLERANCE,
             ik.setpoint(report, msg, t)
         elif ik is not None and message.topic == measurement_topic:
             ik.measured()
+        elif ik is not None and message.topic == diagnostics_topic:
+            ik.diagnostics(msg)
     settle(None)
     if ik is not None:
         ik.finish(report)
@@ -250,11 +258,18 @@ class _IkReplay:
     ik_node's goal handling, replayed: validate, solve warm-started, expect a setpoint.
 
     Uses what :class:`softarm_ros.nodes.ik_node.IkNode` uses: the same validation function and
-    the same :class:`softarm_ros.ik.GoalSolver` (solver call and acceptance rule).
+    the same :class:`softarm_ros.ik.GoalSolver` (solver call and acceptance rule). A goal is
+    judged once the next goal (or the bag's end) comes, with what was recorded in between: its
+    setpoint and ik_node's ``/diagnostics`` report on it. When that report says the deadline
+    stopped the live solve (``deadline_stopped``; older bags: ``solve_time`` at or past the
+    deadline), the live answer depended on the machine's speed, not only on the inputs: a
+    recorded setpoint is then judged by the acceptance rule (its model tip within tolerance)
+    and becomes the warm start, a refusal is no mismatch; both are counted (``deadline_goals``).
     """
 
     def __init__(self, profile, params: Mapping[str, Any], pressure_tolerance: float) -> None:
         from softarm_ros.ik import GoalSolver
+        from softarm_ros.ik.goal import DEFAULT_DEADLINE
         from softarm_ros.sim.bench import tip_goal_setup
 
         setup = tip_goal_setup(profile)
@@ -263,13 +278,13 @@ class _IkReplay:
                        'workspace': setup.workspace or [-0.02, 0.16, -0.16, 0.16],
                        'plane_tolerance': 1e-3, 'tolerance': 1e-3, 'ik_tolerance': 1e-5,
                        'tip_force': list(setup.tip_force), 'max_pressure': setup.max_pressure,
-                       **dict(params)}
+                       'deadline': DEFAULT_DEADLINE, **dict(params)}
         # No deadline: the replay judges what the solver can do, not how fast this machine is.
         self.solver = GoalSolver(setup.model, self.params['tip_force'],
                                  self.params['max_pressure'], self.params['tolerance'],
                                  self.params['ik_tolerance'], deadline=None)
         self.pressure_tolerance = pressure_tolerance
-        self.pending = None  # (goal time, expected setpoint or None, goal)
+        self.pending: _PendingGoal | None = None
         self.closed_loop = False  # a tip_measurement was recorded and closed_loop is on
 
     def measured(self) -> None:
@@ -283,47 +298,109 @@ class _IkReplay:
         report.goals += 1
         if self.closed_loop:  # the setpoints follow the tracker: nothing to re-derive
             report.closed_loop_goals += 1
-            self.pending = None
             return
         p = msg.point
         goal = [p.x, p.y, p.z]
         problem = validate_goal(p, msg.header.frame_id, self.params['frame_id'],
                                 self.params['workspace'],
                                 self.params['plane_tolerance'] if self.dimensions == 2 else None)
+        warm_before = self.solver.warm_start
         expected = None
         if not problem:
             setpoint = self.solver.solve((p.x, p.y, p.z)[:self.dimensions]).setpoint
             expected = None if setpoint is None else np.asarray(setpoint)
-        self.pending = [t, expected, goal, _stamp(msg.header), False]
+        self.pending = _PendingGoal(t, goal, _stamp(msg.header), expected, warm_before)
 
     def setpoint(self, report: CheckReport, msg, t: float) -> None:
         report.setpoints += 1
-        if self.pending is None or self.pending[4]:
+        if self.pending is None or self.pending.recorded is not None:
             return  # a setpoint not from a goal (published by hand): nothing to compare
-        self.pending[4] = True
-        t_goal, expected, goal, stamp, _ = self.pending
-        recorded = np.asarray(msg.data, dtype=float)
+        self.pending.recorded = np.asarray(msg.data, dtype=float)
+        self.pending.setpoint_time = t
+
+    def diagnostics(self, msg) -> None:
+        """Take ik_node's /diagnostics report on the pending goal (the first that names it)."""
+        if self.pending is None or self.pending.deadline_stopped is not None:
+            return
+        for status in msg.status:
+            if not status.name.split('/')[-1] == 'ik_node' or \
+                    not status.message.startswith(('goal accepted', 'goal unreachable')):
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            if not _same_goal(values.get('last_goal', ''), self.pending.goal):
+                continue
+            if 'deadline_stopped' in values:
+                self.pending.deadline_stopped = values['deadline_stopped'] == 'True'
+            else:
+                try:
+                    solve_time = float(values.get('solve_time', 'nan'))
+                except ValueError:
+                    solve_time = math.nan
+                self.pending.deadline_stopped = solve_time >= float(self.params['deadline'])
+            return
+
+    def finish(self, report: CheckReport) -> None:
+        """Judge the pending goal with what was recorded after it (then none is pending)."""
+        pending, self.pending = self.pending, None
+        if pending is None:
+            return
+        goal, recorded = pending.goal, pending.recorded
+        if pending.deadline_stopped:
+            report.deadline_goals += 1
+            if recorded is None:  # refused live for the deadline: its warm start stayed
+                self.solver.warm_start = pending.warm_before
+                return
+            problem = self.solver.judge_setpoint(goal, recorded)
+            if problem:
+                report.mismatches.append(Mismatch(
+                    'ik', pending.time, pending.stamp, f'setpoint for goal {goal} at '
+                    f't={pending.time:.3f} s (its solve stopped by the deadline) is not '
+                    f'acceptable: {problem}', {'goal': goal, 'recorded_setpoint':
+                                               recorded.tolist(), 'deadline_stopped': True}))
+            return
+        expected = pending.expected
+        if recorded is None:
+            if expected is not None:
+                report.mismatches.append(Mismatch(
+                    'ik', pending.time, pending.stamp, f'goal {goal} at t={pending.time:.3f} s '
+                    'is accepted by the solver now, but no setpoint was recorded after it',
+                    {'goal': goal, 'recomputed_setpoint': expected.tolist()}))
+            return
         if expected is None:
             report.mismatches.append(Mismatch(
-                'ik', t_goal, stamp, f'goal {goal} at t={t_goal:.3f} s is refused by the '
-                f'solver now, but a setpoint was recorded at t={t:.3f} s',
+                'ik', pending.time, pending.stamp, f'goal {goal} at t={pending.time:.3f} s is '
+                'refused by the solver now, but a setpoint was recorded at '
+                f't={pending.setpoint_time:.3f} s',
                 {'goal': goal, 'recorded_setpoint': recorded.tolist()}))
             return
         difference = float(np.max(np.abs(recorded - expected))) \
             if recorded.shape == expected.shape else math.inf
         if difference > self.pressure_tolerance:
             report.mismatches.append(Mismatch(
-                'ik', t_goal, stamp, f'setpoint for goal {goal} at t={t_goal:.3f} s differs by '
-                f'{difference:.3g} Pa', {'goal': goal, 'recorded_setpoint': recorded.tolist(),
-                                         'recomputed_setpoint': expected.tolist(),
-                                         'difference': difference}))
+                'ik', pending.time, pending.stamp, f'setpoint for goal {goal} at '
+                f't={pending.time:.3f} s differs by {difference:.3g} Pa',
+                {'goal': goal, 'recorded_setpoint': recorded.tolist(),
+                 'recomputed_setpoint': expected.tolist(), 'difference': difference}))
 
-    def finish(self, report: CheckReport) -> None:
-        """Finish: the previous goal got no setpoint: a mismatch only if the solver accepts it."""
-        if self.pending is not None and not self.pending[4] and self.pending[1] is not None:
-            t_goal, expected, goal, stamp, _ = self.pending
-            report.mismatches.append(Mismatch(
-                'ik', t_goal, stamp, f'goal {goal} at t={t_goal:.3f} s is accepted by the '
-                'solver now, but no setpoint was recorded after it',
-                {'goal': goal, 'recomputed_setpoint': expected.tolist()}))
-        self.pending = None
+
+@dataclass
+class _PendingGoal:
+    """A replayed goal waiting for what was recorded after it (times in s since the start)."""
+
+    time: float
+    goal: list
+    stamp: float
+    expected: np.ndarray | None  # the replay's setpoint [Pa], None: refused
+    warm_before: np.ndarray | None  # the solver's warm start before this goal
+    recorded: np.ndarray | None = None  # the recorded setpoint [Pa]
+    setpoint_time: float = math.nan
+    deadline_stopped: bool | None = None  # ik_node's report; None: none recorded
+
+
+def _same_goal(text: str, goal) -> bool:
+    """Say whether a diagnostics ``last_goal`` value (``[x, y, z]``, 6 digits) is ``goal`` [m]."""
+    try:
+        values = [float(v) for v in text.strip('[]').split(',')]
+    except ValueError:
+        return False
+    return len(values) == len(goal) and bool(np.allclose(values, goal, rtol=1e-5, atol=1e-9))
