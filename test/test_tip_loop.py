@@ -68,7 +68,9 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
 
 @pytest.mark.xfail(strict=False, reason='not met (issue 16 open): mean errors over the last '
                    '0.5 s of 3 s, closed loop 0.14-0.66 mm, open loop 0.02-0.35 mm (seed 0); '
-                   'the far goals sit where a small pressure error moves the tip most')
+                   'the far goals sit where a small pressure error moves the tip most (the '
+                   "bench's floor: the test below), and the loop integrates the actuators' "
+                   '17 % overshoot, which its first-order lag model does not predict')
 def test_truth_is_the_model_closed_loop_keeps_the_tip_within_0_2_mm(tmp_path):
     """
     Truth = model: the open loop is already right; the closed loop must not spoil it.
@@ -137,3 +139,30 @@ def test_segment_closed_loop_within_half_a_millimetre_in_3_s(tmp_path, stiffness
     errors, times = settle_times(run_tip_loop(profile, goals, 3.0, NODE_LIKE), goals, REACHED)
     assert max(errors) <= REACHED, errors
     assert max(times) <= 3.0, times
+
+
+def test_without_the_bench_noise_the_open_loop_holds_every_goal_within_0_2_mm(tmp_path):
+    """
+    Truth = model, open loop: the 0.2 mm row's floor is the simulated bench, not the tip loop.
+
+    Truth: the same run with the bench's two noise sources removed -- valve PWM at 120 Hz
+    instead of paper 002's 30 Hz, and noiseless pressure sensors (300 Pa per reading). At the
+    far goals the model's tip moves 4.7-5.4 mm per kPa (largest singular value of the tip
+    Jacobian), and the profile's bench holds a chamber within a 290-410 Pa standard deviation
+    of its setpoint: the open loop there wanders to 0.26-0.35 mm mean error at the worse one
+    with the model exact (seeds 0-2; printed). Without the two sources every goal is within
+    0.2 mm, and within 0.5 mm for good in 1 s.
+    """
+    goals = _goals()
+    profile = _profile(tmp_path, {'stiffness_scale': 1.0})
+    bench = _final_mean_errors(run_tip_loop(profile, goals, 3.0, OPEN), goals)
+    profile['pneumatics']['pwm_frequency'] = 120.0
+    profile['sim']['pressure_noise'] = 0.0
+    run = run_tip_loop(profile, goals, 3.0, OPEN)
+    quiet = _final_mean_errors(run, goals)
+    _, times = settle_times(run, goals, REACHED)
+    print(f'\nopen loop, truth = model, mean error over the last 0.5 s of 3 s: profile bench '
+          f'{np.round(np.array(bench) * 1e3, 3)} mm, quiet bench '
+          f'{np.round(np.array(quiet) * 1e3, 3)} mm, within 0.5 mm after {np.round(times, 2)} s')
+    assert max(quiet) <= 0.2e-3, quiet
+    assert max(times) <= 1.0, times

@@ -33,6 +33,9 @@ class TipLoopSettings:
     """
     The ik_node parameters of the loop (same names and defaults as the node's).
 
+    No ``deadline``: the loop runs in simulated time, and ik_node's wall-clock deadline would
+    make a run depend on the machine's load.
+
     closed_loop False: the open loop, for comparison.
     """
 
@@ -47,7 +50,6 @@ class TipLoopSettings:
     outlier_distance: float = TipCorrectionParams.outlier_distance
     measurement_timeout: float = TipCorrectionParams.stale_after
     tolerance: float = 1e-3
-    deadline: float = 0.1
     fresh_goals: bool = True
     solve_time: float = 0.0  # s from a correction's target to its setpoint (the node: ~0.03)
 
@@ -90,8 +92,11 @@ def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
         profile.get('pressure_controller') or {}), upper=max(limits['max_duty'], 1e-9))
     n_chambers = len(bench.true_pressure)
     controller = PressureController(n_chambers, gains)
+    # No wall-clock deadline: beside four CPU burners, a seeded open-loop run once ended a goal
+    # 8.5 mm off (0.37 mm idle, same seed): a run depended on the machine. The solver's
+    # latency is ``solve_time``, in simulated time.
     solver = GoalSolver(setup.model, setup.tip_force, setup.max_pressure, settings.tolerance,
-                        deadline=settings.deadline)
+                        deadline=None)
     feedback = CorrectedGoal(dims, TipCorrectionParams(
         gain=settings.correction_gain, fine_gain=settings.fine_gain,
         fine_band=settings.fine_band, max_correction=max(settings.max_correction, 1e-9),
