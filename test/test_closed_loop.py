@@ -104,8 +104,9 @@ def _settled(errors, bound):
 # Issue 16 not resolved: the far goals miss the 3 s target, and in real time the loop's run
 # depends on the machine (a second suite beside it slows the solver's answers). The test runs
 # and reports; it is not yet a gate.
-@pytest.mark.xfail(strict=False, reason='issue 16: the far goals settle in 4-6 s, not 3 s '
-                   '(docs/models.md, "Closed-loop tip control")')
+@pytest.mark.xfail(strict=False, reason='issue 16: the far goals settle in 3-6 s, not 3 s, '
+                   'and the seventh ended 0.54-0.72 mm off in 8 of 9 runs (docs/models.md, '
+                   '"Closed-loop tip control")')
 @pytest.mark.timeout(300)
 def test_closed_loop_reaches_goals_the_open_loop_misses(tmp_path):
     goals = _goals()

@@ -6,6 +6,8 @@ Truth: a simulated robot whose true tip is the commanded target plus a fixed mod
 tracker with 0.3 mm noise at 60 Hz (seeded). The goal is judged on the *true* tip.
 """
 
+import math
+
 import numpy as np
 import pytest
 from softarm_ros.control.tip_correction import TipCorrectionParams, TipCorrector
@@ -126,7 +128,7 @@ def _feedback(**kwargs):
     from softarm_ros.control.tip_correction import CorrectedGoal
 
     defaults = {'resolve_step': 1e-4, 'resolve_period': 0.05, 'timeout': 0.5,
-                'settle_distance': 2e-3, 'delay': 0.0, 'time_constant': 0.2}
+                'settle_distance': 2e-3, 'delay': 0.0, 'time_constant': 0.2, 'damping': 0.0}
     return CorrectedGoal(2, TipCorrectionParams(gain=2.0, fine_gain=2.0,
                                                 max_correction=0.05),
                          **{**defaults, **kwargs})
@@ -154,8 +156,9 @@ def test_the_move_to_a_new_goal_is_not_integrated_then_the_gate_stays_open():
     """
     The gate: nothing is integrated until the predicted move still to come is within 2 mm.
 
-    Truth: the first-order lag of the predicted model tip, 20 mm away with T = 0.2 s, is within
-    2 mm after T ln 10 = 0.46 s; a correction's own later steps do not close the gate again.
+    Truth: the first-order lag of the predicted model tip (``damping`` 0), 20 mm away with
+    T = 0.2 s, is within 2 mm after T ln 10 = 0.46 s; a correction's own later steps do not
+    close the gate again.
     """
     fb = _feedback()
     assert fb.measure([0.08, 0.0], 0.0, 0.0) is None  # the arm, seen 20 mm away, no goal yet
@@ -230,6 +233,10 @@ def test_bad_settings_raise():
     with pytest.raises(ValueError):
         _feedback(delay=-1.0)
     with pytest.raises(ValueError):
+        _feedback(damping=-0.1)
+    with pytest.raises(ValueError):
+        _feedback(damping=math.nan)
+    with pytest.raises(ValueError):
         TipCorrectionParams(fine_gain=0.0)
 
 
@@ -245,3 +252,42 @@ def test_an_unmet_correction_leaves_the_prediction_on_the_setpoint_in_force():
     fb.measure([0.098, 0.0], 0.6, 0.6)
     np.testing.assert_allclose(fb.pending, [0.0, 0.0], atol=1e-12)  # the arm is where it was
     assert fb.saturated
+
+
+@pytest.mark.parametrize('back', [0.0, 0.03])
+def test_the_second_order_prediction_is_the_closed_form_step_response(back):
+    """
+    The default actuator model: x'' = w^2 (c - x) - 2 zeta w x', w = 1 / T.
+
+    Truth: the closed-form step response of an underdamped second-order system,
+    x(t) = c - (c - x0) e^(-zeta w t) (cos(w_d t) + zeta / sqrt(1 - zeta^2) sin(w_d t)),
+    w_d = w sqrt(1 - zeta^2), for a 20 mm step from rest; the prediction is read ``back`` s
+    before the measurement arrived (the tracker's latency), the gate opens when the step's
+    remaining move first comes within 2 mm (before the overshoot).
+    """
+    from scipy.optimize import brentq
+    from softarm_ros.control.tip_correction import CorrectedGoal
+
+    T, zeta = CorrectedGoal.TIME_CONSTANT, CorrectedGoal.DAMPING
+    w = 1.0 / T
+    wd = w * math.sqrt(1.0 - zeta ** 2)
+
+    def remaining(t):  # c - x(t) [m]
+        return 0.02 * math.exp(-zeta * w * t) * (math.cos(wd * t)
+                                                 + zeta / math.sqrt(1 - zeta ** 2)
+                                                 * math.sin(wd * t))
+
+    fb = _feedback(time_constant=T, damping=zeta, delay=back, resolve_step=1.0)  # no re-solve
+    assert fb.measure([0.08, 0.0], 0.0, 0.0) is None  # the arm, seen 20 mm away, no goal yet
+    fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=0.0)
+    opened = None
+    for k in range(1, 90):
+        t = k / 60.0
+        fb.measure([0.1, 0.0], t, t)
+        if t >= back:  # (before the command the model is only extrapolated back)
+            assert fb.pending[0] == pytest.approx(remaining(t - back), abs=1e-9), t
+        if opened is None and not fb.settling:
+            opened = t
+    first = brentq(lambda t: remaining(t) - 0.002, 0.0, math.pi / (2 * wd) + 0.5 / w)
+    assert first + back <= opened < first + back + 1 / 60.0
+    assert min(remaining(k / 600.0) for k in range(600)) < -0.2 * 0.02  # it does overshoot

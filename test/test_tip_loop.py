@@ -51,9 +51,9 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
     Mismatched arm (E +15 %, dead load +20 %): open loop misses by 5-30 mm.
 
     Closed loop, every goal ends within 0.5 mm of the true tip, the first five within 3 s.
-    The two far goals (139, 24) and (129, 35) mm take 3.2-4 s (measured over seeds 0-2): the
-    model's tip hardly moves with one combination of pressures there, so the damped correction
-    steps are short in that direction -- the known gap to the issue's 3 s, docs/models.md.
+    The two far goals (139, 24) and (129, 35) mm take 2.2-4.6 s (seeds 0-3): the model's tip
+    hardly moves with one combination of pressures there, so the damped correction steps are
+    short in that direction -- the known gap to the issue's 3 s, docs/models.md.
     """
     goals = _goals()
     profile = _profile(tmp_path, MISMATCH)
@@ -67,20 +67,19 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
 
 
 @pytest.mark.xfail(strict=False, reason='not met (issue 16 open): mean errors over the last '
-                   '0.5 s of 3 s, closed loop 0.14-0.66 mm, open loop 0.02-0.35 mm (seed 0); '
+                   '0.5 s of 3 s, closed loop 0.10-0.41 mm, open loop 0.02-0.35 mm (seed 0); '
                    'the far goals sit where a small pressure error moves the tip most (the '
-                   "bench's floor: the test below), and the loop integrates the actuators' "
-                   '17 % overshoot, which its first-order lag model does not predict')
+                   "bench's floor: the test below), and the loop integrates the tracker's noise")
 def test_truth_is_the_model_closed_loop_keeps_the_tip_within_0_2_mm(tmp_path):
     """
     Truth = model: the open loop is already right; the closed loop must not spoil it.
 
     Judged on the mean error over the last 0.5 s of a 3 s hold (the tip's wander with the
     tracker's noise is part of what is judged; a single sample would judge the noise). The
-    issue's target; today it fails, for the open loop too at the two far goals (0.26-0.43 mm
-    after 3-6 s: pressure-tracking error through the weak direction of the tip Jacobian), and
-    the closed loop, seeing the lag of the pressure loop's tail as error, is worse at 3 s
-    (0.14-0.66 mm) and no better at 6 s (0.05-0.43 mm).
+    issue's target; today it fails, for the open loop too at the far goals (the simulated
+    bench's floor: test_without_the_bench_noise_...), and the closed loop adds the tracker's
+    integrated noise (0.10-0.41 mm at 3 s, seed 0; with the first-order actuator model of
+    before 2026-12-18, 0.14-0.66 mm).
     """
     goals = _goals()
     profile = _profile(tmp_path, {'stiffness_scale': 1.0})
@@ -166,3 +165,41 @@ def test_without_the_bench_noise_the_open_loop_holds_every_goal_within_0_2_mm(tm
           f'{np.round(np.array(quiet) * 1e3, 3)} mm, within 0.5 mm after {np.round(times, 2)} s')
     assert max(quiet) <= 0.2e-3, quiet
     assert max(times) <= 1.0, times
+
+
+def test_the_actuator_model_fits_the_benchs_open_loop_steps(tmp_path):
+    """
+    The closed loop's default actuator model is the arm's step response.
+
+    Truth: the simulated bench's own open-loop tip steps between the demo goals (truth = model,
+    the noise sources off so the steps are clean), each projected on its move and normalised;
+    their mean against :class:`CorrectedGoal`'s second-order response (natural frequency
+    1 / TIME_CONSTANT, damping ratio DAMPING, from rest) over the first 1.4 s: rms misfit
+    within 5 % of the step, and both overshoot by 15-30 %.
+    """
+    from softarm_ros.control.tip_correction import CorrectedGoal
+
+    goals = _goals()
+    profile = _profile(tmp_path, {'stiffness_scale': 1.0})
+    profile['pneumatics']['pwm_frequency'] = 120.0
+    profile['sim']['pressure_noise'] = 0.0
+    t, tip, index, _ = run_tip_loop(profile, goals, 2.0, OPEN).arrays()
+    grid = np.arange(0.0, 1.45, 0.05)
+    steps = []
+    for k in range(1, len(goals)):  # the first starts from rest, the others from a goal
+        sel = np.flatnonzero(index == k)
+        start = tip[sel[0] - 1]
+        move = np.asarray(goals[k]) - start
+        ts = t[sel] - t[sel[0] - 1]
+        steps.append(np.interp(grid, ts, (tip[sel] - start) @ move / (move @ move)))
+    measured = np.mean(steps, axis=0)
+    w, zeta = 1.0 / CorrectedGoal.TIME_CONSTANT, CorrectedGoal.DAMPING
+    wd = w * np.sqrt(1.0 - zeta ** 2)
+    model = 1.0 - np.exp(-zeta * w * grid) * (np.cos(wd * grid)
+                                              + zeta / np.sqrt(1.0 - zeta ** 2)
+                                              * np.sin(wd * grid))
+    misfit = float(np.sqrt(np.mean((measured - model) ** 2)))
+    print(f'\nmean open-loop step {np.round(measured[::2], 2)}\nmodel              '
+          f'{np.round(model[::2], 2)}\nrms misfit {misfit:.3f}')
+    assert misfit <= 0.05
+    assert 1.15 <= measured.max() <= 1.3 and 1.15 <= model.max() <= 1.3

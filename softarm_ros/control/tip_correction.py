@@ -14,13 +14,14 @@ Law (per accepted measurement ``m`` at time ``t``, goal ``g``)::
 
 with ``dt`` the time since the previous accepted measurement, capped at :data:`MAX_STEP_TIME`, and
 ``pending = y_cmd - y_pred``: the tip move the *model* says is still to come -- ``y_cmd`` the
-model's tip with the setpoint in force, ``y_pred`` the model's tip through the actuators' lag
-(a first-order lag, :class:`CorrectedGoal`) when ``m`` was captured. Without ``pending`` the
-integrator would take the actuators' own lag for a model error and overshoot (a loop with a lag
-and an integral gain high enough to settle in seconds rings); with it only the error that stays
-once the actuators are there is integrated: a Smith predictor. At rest (``pending`` = 0) the
-law is the plain task-space integral of the tip error, so a constant model error (stiffness,
-dead load, base offset) is removed exactly, whatever the lag model's error. For a robot the
+model's tip with the setpoint in force, ``y_pred`` the model's tip through the actuators' step
+response (second order, with their overshoot: :class:`CorrectedGoal`) when ``m`` was captured.
+Without ``pending`` the integrator would take the actuators' own lag for a model error and
+overshoot (a loop with a lag and an integral gain high enough to settle in seconds rings); with
+it only the error that stays once the actuators are there is integrated: a Smith predictor.
+At rest (``pending`` = 0) the law is the plain task-space integral of the tip error, so a
+constant model error (stiffness, dead load, base offset) is removed exactly, whatever the
+actuator model's error. For a robot the
 model gets right up to a gain ``s`` (true move = ``s`` x model move) the error decays like
 ``exp(-s * gain * t)`` once the arm has arrived.
 
@@ -45,6 +46,7 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+from scipy.linalg import expm
 
 MAX_STEP_TIME = 0.05  # s: the longest dt one measurement integrates (3 samples at 60 Hz)
 # m: a solved correction whose model tip misses its target by more than this is taken back to
@@ -179,9 +181,11 @@ class CorrectedGoal:
     correction is then held).
 
     The pending move (module doc) is predicted, not measured: the model's tip follows the
-    commanded one through a first-order lag of ``time_constant`` [s] (the pressure loop and the
-    elastomer together), and a measurement is compared with the prediction ``delay`` [s] before
-    it arrived (the tracker's latency). Measured pressures were tried and rejected: through the
+    commanded one as the actuators' step response does (the pressure loop and the elastomer
+    together): second order with natural frequency ``1 / time_constant`` [rad/s] and damping
+    ratio ``damping`` (0: a first-order lag of ``time_constant`` [s]), and a measurement is
+    compared with the prediction ``delay`` [s] before it arrived (the tracker's latency).
+    Measured pressures were tried and rejected: through the
     Jacobian, their noise and PWM ripple amount to 0.3--1 mm of tip, with a bias, on the demo
     arm (docs/models.md "Closed-loop tip control"). ``settle_distance`` [m]: the gate. Times
     ``wall`` are the receiver's clock [s].
@@ -189,12 +193,17 @@ class CorrectedGoal:
 
     SETTLE_DISTANCE = 2e-3  # m, the gate's default
     DELAY = 0.03  # s, the tracker's latency by default (the simulated tracker's)
-    TIME_CONSTANT = 0.2  # s, the actuator lag by default (the demo arm's pressure loop)
+    # The actuators' step response by default: second order, natural frequency 1/TIME_CONSTANT
+    # = 6.7 rad/s, damping ratio DAMPING (fitted to the demo arm's open-loop steps in
+    # lockstep: 22 % overshoot at 0.5 s, rms misfit 0.03 of the step; test_tip_loop.py).
+    TIME_CONSTANT = 0.15  # s
+    DAMPING = 0.43
 
     def __init__(self, dimensions: int, params: TipCorrectionParams | None = None,
                  resolve_step: float = 1e-4, resolve_period: float = 0.05,
                  timeout: float = 0.5, settle_distance: float = SETTLE_DISTANCE,
-                 delay: float = DELAY, time_constant: float = TIME_CONSTANT) -> None:
+                 delay: float = DELAY, time_constant: float = TIME_CONSTANT,
+                 damping: float = DAMPING) -> None:
         for name, value in (('resolve_step', resolve_step), ('timeout', timeout),
                             ('settle_distance', settle_distance),
                             ('time_constant', time_constant)):
@@ -211,6 +220,10 @@ class CorrectedGoal:
         self.settle_distance = float(settle_distance)
         self.delay = float(delay)
         self.time_constant = float(time_constant)
+        if not (math.isfinite(damping) and damping >= 0):
+            raise ValueError(f'damping must be a finite number >= 0, got {damping!r}')
+        self.damping = float(damping)  # 0: a first-order lag
+        self._velocity = np.zeros(dimensions)  # [m/s] of the predicted tip (second order)
         self.goal: np.ndarray | None = None
         self.saturated = False
         self.measurements = 0
@@ -325,16 +338,29 @@ class CorrectedGoal:
         return self.last_wall is None or float(wall) - self.last_wall > self.timeout
 
     def _advance(self, wall: float) -> None:
-        """Move the predicted model tip on to ``wall`` [s] (first-order actuator lag)."""
+        """Move the predicted model tip on to ``wall`` [s] (the actuator model)."""
         if self._predicted is not None and self._predicted_wall is not None and \
                 wall > self._predicted_wall:
-            decay = 1.0 - math.exp(-(wall - self._predicted_wall) / self.time_constant)
-            self._predicted = self._predicted + decay * (self._commanded - self._predicted)
+            self._predicted, self._velocity = self._propagate(wall - self._predicted_wall)
             self._predicted_wall = wall
 
     def _predicted_at(self, wall: float) -> np.ndarray:
-        """Return the predicted model tip at an earlier ``wall`` [s] (back along the lag)."""
+        """Return the predicted model tip at an earlier ``wall`` [s] (back along the model)."""
         back = max(self._predicted_wall - wall, 0.0)
-        # x(t) = c - (c - x(t0)) exp(-(t - t0) / T): going back grows the gap by exp(back / T).
-        return self._commanded - (self._commanded - self._predicted) * \
-            math.exp(back / self.time_constant)
+        return self._propagate(-back)[0]
+
+    def _propagate(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return (tip [m], velocity [m/s]) of the prediction ``dt`` [s] on (or back, dt < 0).
+
+        With the commanded tip ``c`` held. Second order: x'' = w^2 (c - x) - 2 zeta w x',
+        w = 1 / T, zeta = ``damping``, solved exactly (the matrix exponential of the error's
+        state equation). ``damping`` 0: the first-order lag x(t) = c - (c - x0) exp(-t / T).
+        """
+        error = self._predicted - self._commanded
+        if self.damping == 0.0:
+            return self._commanded + error * math.exp(-dt / self.time_constant), self._velocity
+        w = 1.0 / self.time_constant
+        phi = expm(np.array([[0.0, 1.0], [-w * w, -2.0 * self.damping * w]]) * dt)
+        return (self._commanded + phi[0, 0] * error + phi[0, 1] * self._velocity,
+                phi[1, 0] * error + phi[1, 1] * self._velocity)

@@ -140,9 +140,13 @@ class IkNode(SoftarmNode):
                   'to make [m]', 1e-4, 0.05, read_only=True),
             Param('tracker_latency', CorrectedGoal.DELAY, 'age of a tip measurement when it '
                   'arrives [s]', 0.0, 1.0, read_only=True),
-            Param('actuator_time_constant', CorrectedGoal.TIME_CONSTANT, 'time constant of the '
+            Param('actuator_time_constant', CorrectedGoal.TIME_CONSTANT, 'time scale of the '
                   'tip following a new setpoint (pressure loop + elastomer), for the predicted '
-                  'move still to come [s]', 0.01, 5.0, read_only=True),
+                  'move still to come: 1 / natural frequency, or the lag when '
+                  'actuator_damping is 0 [s]', 0.01, 5.0, read_only=True),
+            Param('actuator_damping', CorrectedGoal.DAMPING, "damping ratio of the tip's "
+                  'step response (second order); 0: a first-order lag', 0.0, 5.0,
+                  read_only=True),
             Param('measurement_timeout', TipCorrectionParams.stale_after, 'tip_measurement '
                   'silent this long: open loop, the correction held [s]', 0.05, 10.0,
                   read_only=True),
@@ -173,7 +177,8 @@ class IkNode(SoftarmNode):
             timeout=self.params['measurement_timeout'],
             settle_distance=self.params['settle_distance'],
             delay=self.params['tracker_latency'],
-            time_constant=self.params['actuator_time_constant'])
+            time_constant=self.params['actuator_time_constant'],
+            damping=self.params['actuator_damping'])
         self._feedback_lock = threading.Lock()
         self._tracking = 'no tip_measurement yet'  # closed-loop state on /diagnostics
         self.create_subscription(PointStamped, 'tip_measurement', self.on_tip_measurement,

@@ -47,6 +47,7 @@ class TipLoopSettings:
     settle_distance: float = CorrectedGoal.SETTLE_DISTANCE
     tracker_latency: float = CorrectedGoal.DELAY
     actuator_time_constant: float = CorrectedGoal.TIME_CONSTANT
+    actuator_damping: float = CorrectedGoal.DAMPING
     outlier_distance: float = TipCorrectionParams.outlier_distance
     measurement_timeout: float = TipCorrectionParams.stale_after
     tolerance: float = 1e-3
@@ -102,7 +103,8 @@ def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
         fine_band=settings.fine_band, max_correction=max(settings.max_correction, 1e-9),
         stale_after=settings.measurement_timeout, outlier_distance=settings.outlier_distance),
         timeout=settings.measurement_timeout, settle_distance=settings.settle_distance,
-        delay=settings.tracker_latency, time_constant=settings.actuator_time_constant)
+        delay=settings.tracker_latency, time_constant=settings.actuator_time_constant,
+        damping=settings.actuator_damping)
     tracker = SimulatedTracker(truth_params(profile) or truth_params({'truth': {}}), seed=seed)
     setpoint = np.zeros(n_chambers)
     duty = np.zeros(n_chambers)
