@@ -24,7 +24,7 @@ def run(quick: bool = False) -> list[dict]:
         NarmaL2Controller,
         train_narma,
     )
-    from softarm_ros.models.extensor import ExtensorArm
+    from softarm_ros.models.extensor_arm import ExtensorArm
     from softarm_ros.sim.extensor import extensor_pneumatic_params, ExtensorPlant
     from softarm_ros.sim.pneumatics import PneumaticPlant
 

@@ -61,7 +61,7 @@ def read_pressure_length(path: str) -> tuple[np.ndarray, np.ndarray]:
 
 def run(args: argparse.Namespace) -> int:
     """Fit, print the parameters and write (or print) the YAML section."""
-    from softarm_ros.models.extensor import ExtensorMuscle, fit_sigmoid_length
+    from softarm_ros.models.extensor_muscle import ExtensorMuscle, fit_sigmoid_length
     from softarm_ros.profile import load_profile, section
     import yaml
 
@@ -109,7 +109,7 @@ def fit_problems(pressure: np.ndarray, length: np.ndarray, rest_length: float | 
 
     A validation fit on 3 of every 4 samples must predict the 4th within the held-out ratio.
     """
-    from softarm_ros.models.extensor import fit_sigmoid_length
+    from softarm_ros.models.extensor_muscle import fit_sigmoid_length
 
     fit, held = _fit.held_out_split(pressure)
     if fit.size < 5 or not held.size or np.ptp(pressure[fit]) <= 0.0:

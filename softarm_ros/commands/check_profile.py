@@ -63,13 +63,14 @@ def _pressure_controller(profile):
 
 
 def _extensor(profile):
-    from softarm_ros.models.extensor import ExtensorMuscle
+    from softarm_ros.models.extensor_muscle import ExtensorMuscle
 
     return ExtensorMuscle.from_dict(profile['extensor'], _where(profile))
 
 
 def _extensor_arm(profile):
-    from softarm_ros.models.extensor import ExtensorArm, ExtensorMuscle
+    from softarm_ros.models.extensor_arm import ExtensorArm
+    from softarm_ros.models.extensor_muscle import ExtensorMuscle
 
     muscle = ExtensorMuscle.from_dict(profile.get('extensor') or {}, _where(profile))
     return ExtensorArm.from_dict(profile['extensor_arm'], muscle=muscle, where=_where(profile))

@@ -23,7 +23,8 @@ from softarm_ros.ik.tip import IkResult, solve_tip_ik
 from softarm_ros.ik.tip3d import solve_extensor_arm_ik, solve_segment_ik
 from softarm_ros.models.chambers import chamber_setpoints, segment_pressures
 from softarm_ros.models.discretized import PlanarArm
-from softarm_ros.models.extensor import ExtensorArm, ExtensorMuscle
+from softarm_ros.models.extensor_arm import ExtensorArm
+from softarm_ros.models.extensor_muscle import ExtensorMuscle
 from softarm_ros.models.timoshenko import TimoshenkoSegment
 from softarm_ros.profile import ProfileError, section
 

@@ -57,7 +57,7 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 from softarm_ros.ik.tip import _finite_vector, DEFAULT_TOLERANCE, IkResult
-from softarm_ros.models.extensor import ExtensorArm
+from softarm_ros.models.extensor_arm import ExtensorArm
 from softarm_ros.models.timoshenko import TimoshenkoSegment
 
 FD_STEP = 1e-6  # forward-difference step in u = p / max_pressure

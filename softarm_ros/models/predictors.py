@@ -183,7 +183,8 @@ def predictor_for(profile: Mapping[str, Any], model: str = '',
 
         return chosen, 3, timoshenko_predictor(TimoshenkoSegment.from_dict(profile[chosen]))
     if chosen == 'extensor_arm':
-        from softarm_ros.models.extensor import ExtensorArm, ExtensorMuscle
+        from softarm_ros.models.extensor_arm import ExtensorArm
+        from softarm_ros.models.extensor_muscle import ExtensorMuscle
 
         arm = ExtensorArm.from_dict(profile[chosen],
                                     muscle=ExtensorMuscle.from_dict(profile['extensor']))

@@ -45,7 +45,7 @@ class NarmaControllerNode(ValveCommandingNode):
         super().__init__('narma_controller_node', **kwargs)
         from softarm_ros.control.narma_l2 import NarmaConfig, NarmaL2Model, shipped_model_path
         from softarm_ros.hardware.board import hardware_limits
-        from softarm_ros.models.extensor import ExtensorMuscle
+        from softarm_ros.models.extensor_muscle import ExtensorMuscle
         from softarm_ros.sim.extensor import extensor_pneumatic_params
         from softarm_ros.sim.pneumatics import pneumatics_from_profile
 

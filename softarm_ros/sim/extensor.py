@@ -25,7 +25,8 @@ import math
 from typing import Any, Callable, ClassVar, Mapping
 
 import numpy as np
-from softarm_ros.models.extensor import ArmPose, ExtensorArm, ExtensorMuscle
+from softarm_ros.models.extensor_arm import ArmPose, ExtensorArm
+from softarm_ros.models.extensor_muscle import ExtensorMuscle
 from softarm_ros.schema import build
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant, pneumatics_from_profile
 from softarm_ros.sim.sensors import pressure_sensor_params, Sensor, SensorParams
