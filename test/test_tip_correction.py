@@ -291,3 +291,16 @@ def test_the_second_order_prediction_is_the_closed_form_step_response(back):
     first = brentq(lambda t: remaining(t) - 0.002, 0.0, math.pi / (2 * wd) + 0.5 / w)
     assert first + back <= opened < first + back + 1 / 60.0
     assert min(remaining(k / 600.0) for k in range(600)) < -0.2 * 0.02  # it does overshoot
+
+
+@pytest.mark.parametrize('zeta', [0.0, 0.43, 1.0, 1.0 + 1e-7, 2.5])
+@pytest.mark.parametrize('t', [-0.03, 0.02, 0.5])
+def test_the_oscillator_transition_is_the_matrix_exponential(zeta, t):
+    """Truth: scipy.linalg.expm of M t, M = [[0, 1], [-w^2, -2 zeta w]] (w = 6.7 rad/s)."""
+    from scipy.linalg import expm
+    from softarm_ros.control.tip_correction import _oscillator_transition
+
+    w = 1.0 / 0.15
+    expected = expm(np.array([[0.0, 1.0], [-w * w, -2.0 * zeta * w]]) * t)
+    np.testing.assert_allclose(_oscillator_transition(w, zeta, t), expected, rtol=1e-9,
+                               atol=1e-9)

@@ -42,11 +42,11 @@ model gets right up to a gain ``s`` (true move = ``s`` x model move) the error d
 
 from __future__ import annotations
 
+import cmath
 from dataclasses import dataclass
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 MAX_STEP_TIME = 0.05  # s: the longest dt one measurement integrates (3 samples at 60 Hz)
 # m: a solved correction whose model tip misses its target by more than this is taken back to
@@ -354,13 +354,39 @@ class CorrectedGoal:
         Return (tip [m], velocity [m/s]) of the prediction ``dt`` [s] on (or back, dt < 0).
 
         With the commanded tip ``c`` held. Second order: x'' = w^2 (c - x) - 2 zeta w x',
-        w = 1 / T, zeta = ``damping``, solved exactly (the matrix exponential of the error's
-        state equation). ``damping`` 0: the first-order lag x(t) = c - (c - x0) exp(-t / T).
+        w = 1 / T, zeta = ``damping``, solved exactly (the transition matrix of the error's
+        state equation, :func:`_oscillator_transition`). ``damping`` 0: the first-order lag
+        x(t) = c - (c - x0) exp(-t / T).
         """
         error = self._predicted - self._commanded
         if self.damping == 0.0:
             return self._commanded + error * math.exp(-dt / self.time_constant), self._velocity
-        w = 1.0 / self.time_constant
-        phi = expm(np.array([[0.0, 1.0], [-w * w, -2.0 * self.damping * w]]) * dt)
-        return (self._commanded + phi[0, 0] * error + phi[0, 1] * self._velocity,
-                phi[1, 0] * error + phi[1, 1] * self._velocity)
+        phi = _oscillator_transition(1.0 / self.time_constant, self.damping, dt)
+        return (self._commanded + phi[0][0] * error + phi[0][1] * self._velocity,
+                phi[1][0] * error + phi[1][1] * self._velocity)
+
+
+def _oscillator_transition(w: float, zeta: float, t: float) -> tuple:
+    """
+    Return exp(M t) for M = [[0, 1], [-w^2, -2 zeta w]] (a damped oscillator's error state).
+
+    Closed form (Sylvester's formula on M's eigenvalues r1, r2; complex when zeta < 1, one
+    repeated root at zeta = 1), in pure Python: called on the valve path's neighbour thread
+    once per solve, where a matrix library's call (and its thread pool) cost the stack's
+    flood margin.
+    """
+    root = cmath.sqrt(zeta * zeta - 1.0) * w
+    r1, r2 = -zeta * w + root, -zeta * w - root
+    m = ((0.0, 1.0), (-w * w, -2.0 * zeta * w))
+    if abs(r1 - r2) <= 1e-9 * w:  # repeated root: exp(r t) (I + (M - r I) t)
+        r = r1.real
+        e = math.exp(r * t)
+        return ((e * (1.0 + (m[0][0] - r) * t), e * m[0][1] * t),
+                (e * m[1][0] * t, e * (1.0 + (m[1][1] - r) * t)))
+    e1, e2 = cmath.exp(r1 * t), cmath.exp(r2 * t)
+
+    def entry(i: int, j: int) -> float:
+        eye = 1.0 if i == j else 0.0
+        return ((e1 * (m[i][j] - r2 * eye) - e2 * (m[i][j] - r1 * eye)) / (r1 - r2)).real
+
+    return ((entry(0, 0), entry(0, 1)), (entry(1, 0), entry(1, 1)))
