@@ -70,6 +70,13 @@ def goal_model(profile):
     raise ProfileError(f'{where}: no tip-goal model (sections {", ".join(GOAL_MODELS)})')
 
 
+def chamber_count(model) -> int:
+    """Chambers of a tip-goal model: 2 per planar segment, 3 (segment) or 4 (extensor arm)."""
+    if isinstance(model, PlanarArm):
+        return 2 * model.n_segments
+    return 3 if isinstance(model, TimoshenkoSegment) else 4
+
+
 def goal_dimensions(model) -> int:
     """2 for the planar arm (goals in its x-y plane), 3 for the 3-D robots."""
     return 2 if isinstance(model, PlanarArm) else 3
@@ -117,7 +124,7 @@ def model_workspace(model, max_pressure: float, margin: float = 0.1,
     solver decides reachability.
     """
     grid = np.linspace(0.0, float(max_pressure), samples)
-    n = 3 if isinstance(model, TimoshenkoSegment) else 4
+    n = chamber_count(model)
     mesh = np.stack(np.meshgrid(*[grid] * n, indexing='ij'), axis=-1).reshape(-1, n)
     tips = np.array([_forward_tip(model, p) for p in mesh])
     low, high = tips.min(axis=0), tips.max(axis=0)
@@ -185,8 +192,7 @@ class GoalSolver:
         """
         if isinstance(self.arm, PlanarArm):
             return tuple(self.arm.solve([0.0] * self.arm.n_segments, self.tip_force).tip[:2])
-        return tuple(_forward_tip(self.arm, np.zeros(3 if isinstance(
-            self.arm, TimoshenkoSegment) else 4)))
+        return tuple(_forward_tip(self.arm, np.zeros(chamber_count(self.arm))))
 
     def solve(self, target, best_effort: bool = False, local: bool = False,
               fresh: bool = False) -> GoalOutcome:
@@ -255,8 +261,7 @@ class GoalSolver:
         :meth:`solve`.
         """
         values = np.asarray(setpoint, dtype=float).reshape(-1)
-        size = 2 * self.arm.n_segments if self.dimensions == 2 else \
-            (3 if isinstance(self.arm, TimoshenkoSegment) else 4)
+        size = chamber_count(self.arm)
         if values.shape != (size,):
             return f'{values.size} setpoints, the model has {size} chambers'
         pressures = self.solution_of(values)
