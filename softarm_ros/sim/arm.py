@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from softarm_ros.models.chambers import chamber_setpoints, segment_pressures  # noqa: F401
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
+from softarm_ros.sim.sampling import lag_through, oversampled_period
 from softarm_ros.sim.sensors import board_pressure_sensor_params, Sensor, SensorParams
 
 CHAMBERS = ('seg1_A', 'seg1_B', 'seg2_A', 'seg2_B')
@@ -191,18 +192,12 @@ class ArmBench:
         if not math.isfinite(dt) or dt <= 0.0:
             raise ValueError(f'dt must be finite and > 0, got {dt!r}')
         self.set_duty(duty)
-        duration = dt
-        # Whole plant steps, split as evenly as possible over the oversampled readings.
-        plant_step = self.plant.params.step
-        total = max(self.oversample, int(round(duration / plant_step)))
-        bounds = np.round(np.linspace(0, total, self.oversample + 1)).astype(int)
-        readings = np.zeros(len(CHAMBERS))
-        for n_steps in np.diff(bounds):
-            h = n_steps * plant_step
-            decay = 1.0 - math.exp(-h / self.time_constant)  # exact first-order lag over h
-            true = self.plant.advance(h)
-            readings += self.pressure_sensor.measure(true)
-            self._effective += decay * (segment_pressures(true) - self._effective)
+        reading, ends, lengths = oversampled_period(self.plant, self.pressure_sensor, dt,
+                                                    self.oversample)
+        # The lag is linear: lagging each chunk's signed segment pressures is lagging the
+        # segment pressures of the chamber pressures.
+        self._effective = lag_through(self._effective, ends[:, 0::2] - ends[:, 1::2], lengths,
+                                      self.time_constant)
         self._shape = self._solve(self._effective.copy())
         x, y, heading = (float(v) for v in self._shape.tip)
         x, y = x + float(self.base_offset[0]), y + float(self.base_offset[1])
@@ -211,7 +206,7 @@ class ArmBench:
             points = points.copy()
             points[..., :2] += self.base_offset
         return ArmReading(
-            time=self.time, joint_names=IMU_JOINTS, pressure=readings / self.oversample,
+            time=self.time, joint_names=IMU_JOINTS, pressure=reading,
             joint_positions=self.angle_sensor.measure(np.array([heading])),
             true_pressure=self.plant.pressure, effective_pressure=self._effective.copy(),
             tip=(x, y, heading), points=points)

@@ -21,6 +21,7 @@ from softarm_ros.hardware.board import hardware_limits, hardware_params
 from softarm_ros.profile import ProfileError, section
 from softarm_ros.schema import build, quantity
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant, pneumatics_from_profile
+from softarm_ros.sim.sampling import lag_through, oversampled_period
 from softarm_ros.sim.sensors import (
     board_pressure_sensor_params,
     pressure_sensor_params,
@@ -456,21 +457,14 @@ class ChamberBench(_PlantBench):
     def _advance(self, duration: float) -> BenchReading:
         """Hold the duties for ``duration`` s (whole plant steps); return the mean reading."""
         self.plant.set_duty(self._duty)
-        plant_step = self.plant.params.step
-        total = max(self.oversample, int(round(duration / plant_step)))
-        # Whole plant steps, split as evenly as possible over the oversampled readings.
-        bounds = np.round(np.linspace(0, total, self.oversample + 1)).astype(int)
-        readings = np.zeros(self.n_valves)
-        for n_steps in np.diff(bounds):
-            true = self.plant.advance(n_steps * plant_step)
-            readings += self.pressure_sensor.measure(true)
-            if self.tip_model is not None:  # exact first-order lag over the sub-step
-                decay = 1.0 - math.exp(-n_steps * plant_step / self.time_constant)
-                self._effective += decay * (true - self._effective)
+        reading, ends, lengths = oversampled_period(self.plant, self.pressure_sensor, duration,
+                                                    self.oversample)
+        if self.tip_model is not None:
+            self._effective = lag_through(self._effective, ends, lengths, self.time_constant)
         tip = None
         if self.tip_model is not None:
             x, y, z = np.asarray(self.tip_model(self._effective.copy()), dtype=float).reshape(3) \
                 + self.base_offset
             tip = (float(x), float(y), float(z), 0.0)
-        return BenchReading(time=self.plant.time, pressure=readings / self.oversample,
+        return BenchReading(time=self.plant.time, pressure=reading,
                             joint_names=self.joint_names, joint_positions=np.zeros(0), tip=tip)
