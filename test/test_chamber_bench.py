@@ -54,9 +54,10 @@ def test_steady_reading_equals_the_plants_steady_pressure(name):
     """
     Truth: PneumaticPlant.steady_pressure of the profile's chambers for the same duties.
 
-    1 s of readings after 3 s of settling; the mean of 30 x 8 readings has noise
-    300 Pa / sqrt(240) = 19 Pa and the 10-bit quantisation (0.2-0.7 kPa steps) is dithered by
-    that noise, so 0.5 kPa covers sampling the PWM ripple at 8 points per period.
+    1 s of readings after 3 s of settling; the mean of 30 x 33 readings (the profile's 66, one
+    per 1 ms plant step) has noise 300 Pa / sqrt(990) = 10 Pa and the 10-bit quantisation
+    (0.2-0.7 kPa steps) is dithered by that noise, so 0.5 kPa covers sampling the PWM ripple at
+    33 points per period.
     """
     profile = load_profile(name)
     bench = build_bench(profile, seed=3)

@@ -50,7 +50,8 @@ def test_reading_is_the_mean_of_the_plant_at_each_chunks_end_and_draws_as_per_ch
     assert plant.time == twin.time
 
 
-def test_more_readings_than_steps_run_one_step_per_reading():
+def test_more_readings_than_steps_read_once_per_step_and_keep_the_plants_time():
     plant = PneumaticPlant(PneumaticParams(), n_chambers=1)
     _, ends, lengths = oversampled_period(plant, Sensor(), 2 * plant.params.step, 5)
-    assert ends.shape == (5, 1) and np.allclose(lengths, plant.params.step)
+    assert ends.shape == (2, 1) and np.allclose(lengths, plant.params.step)
+    assert math.isclose(plant.time, 2 * plant.params.step)

@@ -41,7 +41,8 @@ hardware:                      # the valve board (keys as in config/valve_board.
 
 sim:                           # simulated bench (sim_hardware_node, ChamberBench)
   pressure_noise: 300.0        # Pa, standard deviation of one sensor reading
-  oversample: 8                # readings averaged per published pressure
+  oversample: 66               # readings averaged per published pressure: the valve board's
+                               # period mean (one ADC reading per 0.5 ms of a 30 Hz period)
 
 pressure_controller:           # control/pressure.py, one PI per chamber: settles within 1 kPa
                                # in ~2 s on sim and board alike

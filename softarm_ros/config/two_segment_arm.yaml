@@ -50,7 +50,8 @@ sim:                             # simulated bench (sim_hardware_node)
   mechanical_time_constant: 0.1  # s, lag from chamber pressure to arm shape
   pressure_noise: 300.0          # Pa, standard deviation of one sensor reading
   angle_noise: 1.0e-3            # rad, tip IMU noise
-  oversample: 8                  # readings averaged per published pressure
+  oversample: 66                 # readings averaged per published pressure: the valve board's
+                                 # period mean (one ADC reading per 0.5 ms of a 30 Hz period)
 
 pressure_controller:           # control/pressure.py, one PI per chamber
   proportional_gain: 2.0e-5      # duty/Pa

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from softarm_ros.models.chambers import chamber_setpoints, segment_pressures  # noqa: F401
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
-from softarm_ros.sim.sampling import lag_through, oversampled_period
+from softarm_ros.sim.sampling import BOARD_OVERSAMPLE, lag_through, oversampled_period
 from softarm_ros.sim.sensors import board_pressure_sensor_params, Sensor, SensorParams
 
 CHAMBERS = ('seg1_A', 'seg1_B', 'seg2_A', 'seg2_B')
@@ -112,7 +112,8 @@ class ArmBench:
     def __init__(self, arm: Any, pneumatics: PneumaticParams | None = None,
                  tip_force=DEAD_LOAD, mechanical_time_constant: float = 0.05,
                  pressure_sensor: SensorParams | None = None,
-                 angle_sensor: SensorParams | None = None, oversample: int = 8,
+                 angle_sensor: SensorParams | None = None,
+                 oversample: int = BOARD_OVERSAMPLE,
                  conductance_spread: float = 0.0, seed: int = 0,
                  base_offset=(0.0, 0.0)) -> None:
         self._arguments = {'arm': arm, 'pneumatics': pneumatics, 'tip_force': tip_force,

@@ -21,7 +21,7 @@ from softarm_ros.hardware.board import hardware_limits, hardware_params
 from softarm_ros.profile import ProfileError, section
 from softarm_ros.schema import build, quantity
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant, pneumatics_from_profile
-from softarm_ros.sim.sampling import lag_through, oversampled_period
+from softarm_ros.sim.sampling import BOARD_OVERSAMPLE, lag_through, oversampled_period
 from softarm_ros.sim.sensors import (
     board_pressure_sensor_params,
     pressure_sensor_params,
@@ -55,8 +55,9 @@ class SimParams:
         "the hardware section's pressure_noise)")
     angle_noise: float = quantity(1e-3, unit='rad', low=0.0,
                                   doc='tip IMU noise, standard deviation')
-    oversample: int = quantity(8, low=1, high=1000, doc='readings averaged per published '
-                               'pressure')
+    oversample: int = quantity(BOARD_OVERSAMPLE, low=1, high=1000,
+                               doc="readings averaged per published pressure (the valve "
+                                   "board's period mean)")
     conductance_spread: float = quantity(0.0, low=0.0, high=0.29,
                                          doc="relative spread of the chambers' valves")
 
@@ -371,7 +372,8 @@ class ChamberBench(_PlantBench):
     joint_names = ()
 
     def __init__(self, chambers, pneumatics: PneumaticParams | None = None,
-                 pressure_sensor: SensorParams | None = None, oversample: int = 8,
+                 pressure_sensor: SensorParams | None = None,
+                 oversample: int = BOARD_OVERSAMPLE,
                  conductance_spread: float = 0.0, seed: int = 0, robot: str = 'chambers',
                  tip_model=None, mechanical_time_constant: float = 0.1,
                  base_offset=(0.0, 0.0)) -> None:

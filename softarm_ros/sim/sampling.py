@@ -17,19 +17,26 @@ import math
 
 import numpy as np
 
+# Readings per 30 Hz report period that the valve board averages: the firmware reads each
+# chamber every ~0.45 ms and reports the last period's mean; hardware/sim_arduino.py reads it
+# every 0.5 ms (66 per period). A bench that averaged fewer would report 3x the board's noise.
+BOARD_OVERSAMPLE = 66
+
 
 def oversampled_period(plant, sensor, duration: float, oversample: int
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
-    Run ``plant`` for ``duration`` [s] and read it ``oversample`` times.
+    Run ``plant`` ``duration`` [s] (whole steps, at least one); read it ``oversample`` times.
 
-    At least ``oversample`` plant steps are run (one per reading). Returns ``(reading (N,)
-    [Pa], chamber gauge pressures at each chunk's end (oversample, N) [Pa], chunk lengths
-    (oversample,) [s])``.
+    At most one reading per plant step: a plant whose step is coarser than the readings' spacing
+    is read once per step (its time is never stretched to fit the readings). Returns
+    ``(reading (N,) [Pa], chamber gauge pressures at each chunk's end (M, N) [Pa], chunk
+    lengths (M,) [s])``, M = min(oversample, steps).
     """
     step = plant.params.step
-    total = max(int(oversample), int(round(duration / step)))
-    bounds = np.round(np.linspace(0, total, int(oversample) + 1)).astype(int)
+    total = max(1, int(round(duration / step)))
+    count = min(int(oversample), total)
+    bounds = np.round(np.linspace(0, total, count + 1)).astype(int)
     trace = plant.advance_trace(total * step)
     ends = trace[bounds[1:] - 1]
     readings = sensor.measure(ends)
