@@ -243,6 +243,7 @@ def test_bad_settings_raise():
 def test_an_unmet_correction_leaves_the_prediction_on_the_setpoint_in_force():
     """A posted target the solver could not meet is not predicted as a move still to come."""
     fb = _feedback(time_constant=0.2)
+    fb.measure([0.1, 0.0], -10.5, -10.5)  # the arm, seen before the goal: at rest there
     fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=-10.0)
     posted = None
     for k in range(30):
@@ -304,3 +305,19 @@ def test_the_oscillator_transition_is_the_matrix_exponential(zeta, t):
     expected = expm(np.array([[0.0, 1.0], [-w * w, -2.0 * zeta * w]]) * t)
     np.testing.assert_allclose(_oscillator_transition(w, zeta, t), expected, rtol=1e-9,
                                atol=1e-9)
+
+
+def test_a_goal_commanded_before_any_measurement_is_predicted_from_the_first_one():
+    """
+    No measurement before the first goal: the move is predicted from where the tip is first seen.
+
+    Truth: the gate. The first measurement is 20 mm short of the commanded tip, so the move
+    still to come is 20 mm (minus the tracker's latency's worth of it) and nothing is
+    integrated; predicting from the commanded tip would open the gate at once and integrate
+    the whole move as model error.
+    """
+    fb = _feedback()
+    fb.commanded([0.12, 0.0], [0.12, 0.0], [0.12, 0.0], wall=0.0)
+    assert fb.measure([0.10, 0.0], 0.0, 0.0) is None
+    assert fb.settling and np.linalg.norm(fb.pending) > 0.019
+    np.testing.assert_allclose(fb.correction, [0.0, 0.0])

@@ -261,8 +261,12 @@ class CorrectedGoal:
         self.saturated = False
         self._posted = self.corrector._vector(target, 'target')
         tip = self.corrector._vector(tip, 'tip')
-        if self._predicted is None:  # the first command: the arm starts where it was seen
-            self._predicted = tip.copy() if self._seen is None else self._seen.copy()
+        if self._predicted is None and self._seen is not None:
+            # The first command: the arm starts where it was seen. Not seen yet: the prediction
+            # starts at the first measurement (measure()); starting it at the commanded tip
+            # would open the gate at once and integrate the whole first move as model error
+            # (lockstep, truth = model: a 13 mm correction 0.2 s into the first goal).
+            self._predicted = self._seen.copy()
             self._predicted_wall = float(wall)
         self._commanded = tip
         self._solved = tip.copy()  # the model's tip with the setpoint actually published
@@ -309,6 +313,9 @@ class CorrectedGoal:
         if self.goal is None or self._commanded is None:
             self._seen = self.corrector._vector(point, 'measured')  # where the first move starts
             return None
+        if self._predicted is None:  # commanded before any measurement: the arm is here
+            self._predicted = self.corrector._vector(point, 'measured')
+            self._predicted_wall = float(wall) - self.delay
         # The model's tip when the measurement was captured, through the actuator lag.
         self._advance(float(wall))
         self.pending = self._commanded - self._predicted_at(float(wall) - self.delay)
