@@ -40,11 +40,11 @@ STIFFNESS, LOAD = 1.15, 1.2
 OPEN_HOLD = 1.5  # s per goal open loop (the demo's goals settle in under 1 s)
 CLOSED_HOLD = 6.0  # s per goal closed loop
 REACHED = 0.5e-3  # m, closed-loop target
-# Goals of the seven the closed loop reaches within 0.5 mm in their 6 s, at least: the five
-# near ones settle in about 2 s; the two far ones, (139, 24) and (129, 35) mm, take 4-6 s or
-# end at ~0.5 mm (the model's tip hardly moves with one combination of pressures there, so the
-# damped correction steps are short): docs/models.md "Closed-loop tip control".
-REACHED_AT_LEAST = 5
+# Goals of the seven the closed loop reaches within 0.5 mm in their 6 s and holds to the end:
+# all of them since the bench averages its pressure readings as the valve board does (before,
+# the far goals (139, 24) and (129, 35) mm wandered up to 0.7 mm: docs/models.md "Closed-loop
+# tip control"). Measured: within 0.5 mm after 1.3-3.6 s, idle and beside two burners.
+REACHED_AT_LEAST = 7
 HOLD_GOAL = 2  # the goal held while the tracker falls silent and the outlier comes
 STARTUP_TIMEOUT = 60.0  # s
 
@@ -101,12 +101,6 @@ def _settled(errors, bound):
     return None
 
 
-# Issue 16 not resolved: the far goals miss the 3 s target, and in real time the loop's run
-# depends on the machine (a second suite beside it slows the solver's answers). The test runs
-# and reports; it is not yet a gate.
-@pytest.mark.xfail(strict=False, reason='issue 16: the far goals settle in 3-6 s, not 3 s, '
-                   'and the seventh ended 0.54-0.72 mm off in 8 of 9 runs (docs/models.md, '
-                   '"Closed-loop tip control")')
 @pytest.mark.timeout(300)
 def test_closed_loop_reaches_goals_the_open_loop_misses(tmp_path):
     goals = _goals()

@@ -50,10 +50,10 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
     """
     Mismatched arm (E +15 %, dead load +20 %): open loop misses by 5-30 mm.
 
-    Closed loop, every goal ends within 0.5 mm of the true tip, the first five within 3 s.
-    The two far goals (139, 24) and (129, 35) mm take 2.2-4.6 s (seeds 0-3): the model's tip
-    hardly moves with one combination of pressures there, so the damped correction steps are
-    short in that direction -- the known gap to the issue's 3 s, docs/models.md.
+    Closed loop, every goal ends within 0.5 mm of the true tip, and is within it for good after
+    3 s at most: the issue's row. Seed 0: 0.9-2.6 s; seeds 0-3: 0.9-2.8 s, except seed 1's
+    seventh goal, (129, 35) mm, at 3.16 s (``softarm bench --only tip_loop``). Until the bench
+    averaged its pressure readings as the valve board does, the two far goals took 2.2-4.6 s.
     """
     goals = _goals()
     profile = _profile(tmp_path, MISMATCH)
@@ -62,14 +62,14 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
     run = run_tip_loop(profile, goals, 5.0, NODE_LIKE)
     errors, times = settle_times(run, goals, REACHED)
     assert max(errors) <= REACHED, errors
-    assert max(times[:5]) <= 3.0, times
-    assert max(times) <= 5.0, times
+    assert max(times) <= 3.0, times
 
 
 @pytest.mark.xfail(strict=False, reason='not met (issue 16 open): mean errors over the last '
-                   '0.5 s of 3 s, closed loop 0.10-0.41 mm, open loop 0.02-0.35 mm (seed 0); '
-                   'the far goals sit where a small pressure error moves the tip most (the '
-                   "bench's floor: the test below), and the loop integrates the tracker's noise")
+                   '0.5 s of 3 s, closed loop 0.13-0.58 mm, open loop 0.07-0.26 mm (worst per '
+                   'goal over seeds 0-3, softarm bench --only tip_loop); the far goals sit where '
+                   "the 30 Hz PWM's ripple moves the tip most (the bench's floor: the test "
+                   "below), and the loop integrates the actuator model's misfit of big moves")
 def test_truth_is_the_model_closed_loop_keeps_the_tip_within_0_2_mm(tmp_path):
     """
     Truth = model: the open loop is already right; the closed loop must not spoil it.
@@ -147,10 +147,11 @@ def test_without_the_bench_noise_the_open_loop_holds_every_goal_within_0_2_mm(tm
     Truth: the same run with the bench's two noise sources removed -- valve PWM at 120 Hz
     instead of paper 002's 30 Hz, and noiseless pressure sensors (300 Pa per reading). At the
     far goals the model's tip moves 4.7-5.4 mm per kPa (largest singular value of the tip
-    Jacobian), and the profile's bench holds a chamber within a 290-410 Pa standard deviation
-    of its setpoint: the open loop there wanders to 0.26-0.35 mm mean error at the worse one
-    with the model exact (seeds 0-2; printed). Without the two sources every goal is within
-    0.2 mm, and within 0.5 mm for good in 1 s.
+    Jacobian), and the elastomer's lagged segment pressures spread with a 42 Pa standard
+    deviation about their setpoints at the seventh goal (39 Pa with noiseless sensors: mostly
+    the 30 Hz PWM's ripple): the open loop there is 0.16-0.26 mm off on average at the sixth
+    goal with the model exact (seeds 0-3; printed for seed 0). Without the two sources every
+    goal is within 0.2 mm, and within 0.5 mm for good in 1 s.
     """
     goals = _goals()
     profile = _profile(tmp_path, {'stiffness_scale': 1.0})
