@@ -123,8 +123,9 @@ class IkNode(SoftarmNode):
                   'or chamber pressure (3-D robots) the solver may use [Pa] (safety limit)',
                   0.0, 1e6, read_only=True),
             Param('closed_loop', False, 'correct goals from tip_measurement while it comes '
-                  '(integral action in task space; off by default: far goals miss the 3 s '
-                  'target yet, docs/models.md "Closed-loop tip control")'),
+                  '(integral action in task space; off by default: with the model exact it '
+                  'does not yet hold the tip within 0.2 mm, docs/models.md "Closed-loop tip '
+                  'control")'),
             Param('correction_gain', TipCorrectionParams.gain, 'integral gain of the tip '
                   'correction for an error of fine_band or more [1/s]', 0.01, 50.0,
                   read_only=True),
