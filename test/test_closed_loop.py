@@ -17,6 +17,7 @@ simulation runs in real time, so a closed-loop goal's settling time is wall time
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -189,25 +190,42 @@ def test_closed_loop_reaches_goals_the_open_loop_misses(tmp_path):
     assert int(counts[-1].get('outlier_measurements', 0)) >= 1, counts[-1]
 
 
+def _chamber_robot_goals(name: str) -> list:
+    """Three reachable 3-D tips: the model's FK of fixed chamber pressures [Pa]."""
+    profile = load_profile(name)
+    if name == 'timoshenko_segment':
+        from softarm_ros.models.timoshenko import TimoshenkoSegment
+
+        segment = TimoshenkoSegment.from_dict(section(profile, 'timoshenko'))
+        return [segment.tip_pose(p).tip for p in ([60e3, 20e3, 0.0], [10e3, 70e3, 30e3],
+                                                  [30e3, 0.0, 80e3])]
+    from softarm_ros.models.extensor_arm import ExtensorArm
+    from softarm_ros.models.extensor_muscle import ExtensorMuscle
+
+    arm = ExtensorArm.from_dict(section(profile, 'extensor_arm'),
+                                muscle=ExtensorMuscle.from_dict(section(profile, 'extensor')))
+    return [arm.tip_position(p) for p in ([200e3, 300e3, 100e3, 150e3],
+                                          [250e3, 120e3, 280e3, 200e3],
+                                          [150e3, 180e3, 160e3, 320e3])]
+
+
 @pytest.mark.timeout(240)
-def test_segment_closed_loop_reaches_3d_goals_on_a_stiffer_segment(tmp_path):
+@pytest.mark.parametrize('robot', ['timoshenko_segment', 'extensor_arm'])
+def test_3d_robot_closed_loop_reaches_goals_on_a_stiffer_robot(tmp_path, robot):
     """
-    The Timoshenko segment, 15 % stiffer than its model, through ``softarm bringup --sim``.
+    A 3-D robot 15 % stiffer than its model, through ``softarm bringup --sim``.
 
-    Truth: the simulator's true tip (``sim/tip_truth``, the segment with E and G x 1.15 on the
-    simulated chambers). Open loop the tip falls short by about 1 mm; closed loop, from the
-    simulated tracker's 3-D ``tip_measurement``, every goal within 0.5 mm within 3 s (in
-    lockstep, test_tip_loop.py: 0.9-1.1 s; here real time, the suite's machine).
+    The Timoshenko segment (E and G x 1.15) and the extensor arm (muscles x 1.15: the model at
+    the pressures / 1.15, sim/truth.py). Truth: the simulator's true tip (``sim/tip_truth``).
+    Open loop the tip falls short (segment ~1 mm, extensor arm ~10 mm); closed loop, from the
+    simulated tracker's 3-D ``tip_measurement``, every goal within 0.5 mm: the segment within
+    3 s, the extensor arm by the end of its 4 s (in lockstep, test_tip_loop.py: segment
+    0.9-1.1 s, extensor arm 1.8-2.8 s; here real time, the suite's machine).
     """
-    from softarm_ros.models.timoshenko import TimoshenkoSegment
-
-    text = (config_dir() / 'timoshenko_segment.yaml').read_text(encoding='utf-8')
-    path = tmp_path / 'segment_not_the_model.yaml'
+    text = (config_dir() / f'{robot}.yaml').read_text(encoding='utf-8')
+    path = tmp_path / f'{robot}_not_the_model.yaml'
     path.write_text(text + f'\ntruth:\n  stiffness_scale: {STIFFNESS}\n', encoding='utf-8')
-    segment = TimoshenkoSegment.from_dict(section(load_profile('timoshenko_segment'),
-                                                  'timoshenko'))
-    goals = [segment.tip_pose(p).tip for p in ([60e3, 20e3, 0.0], [10e3, 70e3, 30e3],
-                                               [30e3, 0.0, 80e3])]
+    goals = _chamber_robot_goals(robot)
     ros = RosHarness()
     truth = ros.record_sensor('sim/tip_truth', PoseStamped)
     stack = subprocess.Popen([sys.executable, '-m', 'softarm_ros.cli', 'bringup', str(path),
@@ -245,11 +263,14 @@ def test_segment_closed_loop_reaches_3d_goals_on_a_stiffer_segment(tmp_path):
     open_errors = [errors(g, w)[-1][1] for g, w in zip(goals, open_windows, strict=True)]
     closed = [errors(g, w) for g, w in zip(goals, closed_windows, strict=True)]
     settle = [_settled(e, REACHED) for e in closed]
-    print(f'\nsegment: open loop {np.round(np.array(open_errors) * 1e3, 3)} mm, closed loop '
+    print(f'\n{robot}: open loop {np.round(np.array(open_errors) * 1e3, 3)} mm, closed loop '
           f'{np.round(np.array([e[-1][1] for e in closed]) * 1e3, 3)} mm, within 0.5 mm after '
           f'{settle} s')
     assert min(open_errors) > REACHED
-    assert all(t is not None and t <= 3.0 for t in settle), settle
+    # The issue's 3 s is the segment's row; the extensor arm's is 0.5 mm (it closes ten times
+    # the segment's miss: 2.8-3.1 s measured here, idle).
+    within = 3.0 if robot == 'timoshenko_segment' else 4.0
+    assert all(t is not None and t <= within for t in settle), settle
 
 
 @pytest.mark.timeout(240)
@@ -275,4 +296,9 @@ def test_port_stack_closes_the_loop_on_a_mismatched_arm(tmp_path):
           f'closed loop {np.round(np.array(result["closed_loop_errors"]) * 1e3, 3)} mm, '
           f'within 0.5 mm after {result["settle_times"]} s')
     assert min(result['open_loop_errors']) > 4e-3
-    assert max(result['closed_loop_errors']) <= REACHED, result['closed_loop_errors']
+    # On a miss, what ik_node did per goal (counters at each window's end) and the machine's
+    # load say whether the loop stalled (unmet or saturated corrections, solver restarts) or
+    # was starved.
+    assert max(result['closed_loop_errors']) <= REACHED, (
+        result['closed_loop_errors'], result['settle_times'], result['ik_counters']['closed'],
+        f'load average {os.getloadavg()}')

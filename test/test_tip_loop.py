@@ -204,3 +204,41 @@ def test_the_actuator_model_fits_the_benchs_open_loop_steps(tmp_path):
           f'{np.round(model[::2], 2)}\nrms misfit {misfit:.3f}')
     assert misfit <= 0.05
     assert 1.15 <= measured.max() <= 1.3 and 1.15 <= model.max() <= 1.3
+
+
+def _extensor_goals():
+    """Four reachable tips of the extensor arm: the model's FK of random pressures."""
+    from softarm_ros.models.extensor_arm import ExtensorArm
+    from softarm_ros.models.extensor_muscle import ExtensorMuscle
+
+    profile = load_profile('extensor_arm')
+    arm = ExtensorArm.from_dict(section(profile, 'extensor_arm'),
+                                muscle=ExtensorMuscle.from_dict(section(profile, 'extensor')))
+    pressures = np.random.default_rng(3).uniform(0.2, 0.8, (4, 4)) * arm.saturation_pressure
+    return [arm.tip_position(p) for p in pressures]
+
+
+@pytest.mark.parametrize('stiffness', [1.0, 1.15], ids=['truth-is-model', 'stiffer'])
+def test_extensor_arm_closed_loop_within_half_a_millimetre(tmp_path, stiffness):
+    """
+    The extensor arm (paper 003), 3-D goals, muscles 15 % stiffer or the model's.
+
+    Truth: the true arm's tip (the model at the chamber pressures / stiffness_scale, on the
+    simulated chambers). Truth = model: open and closed loop within 0.5 mm (the issue's row;
+    0.09-0.24 and 0.12-0.25 mm); stiffer: the open loop falls short by 11-19 mm, the closed
+    loop is within 0.5 mm for good after 1.8-2.8 s (the segment's row, 3 s).
+    """
+    goals = _extensor_goals()
+    profile = write_profile_with_truth(load_profile('extensor_arm'), tmp_path / 'extensor.yaml',
+                                       truth={'stiffness_scale': stiffness})
+    open_errors, _ = settle_times(run_tip_loop(profile, goals, 3.0, OPEN), goals, REACHED)
+    errors, times = settle_times(run_tip_loop(profile, goals, 3.0, NODE_LIKE), goals, REACHED)
+    print(f'\nextensor arm, stiffness x{stiffness}: open loop '
+          f'{np.round(np.array(open_errors) * 1e3, 2)} mm, closed loop '
+          f'{np.round(np.array(errors) * 1e3, 2)} mm, within 0.5 mm after {times} s')
+    if stiffness > 1.0:
+        assert min(open_errors) > REACHED  # the case the loop is for
+        assert max(times) <= 3.0, times
+    else:
+        assert max(open_errors) <= REACHED
+    assert max(errors) <= REACHED, errors

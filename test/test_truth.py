@@ -142,3 +142,34 @@ def test_segment_bench_tip_is_the_true_segment_at_the_lagged_pressures():
         tips[scale] = np.asarray(reading.tip[:3]) - [0.001, 0.0, 0.0] - rest
     assert np.linalg.norm(tips[1.0]) > 1e-3  # it bends, visibly
     np.testing.assert_allclose(tips[1.5][:2], tips[1.0][:2] / 1.5, rtol=0.05)
+
+
+def test_extensor_arm_bench_tip_is_the_true_arm_at_the_lagged_pressures():
+    """
+    The extensor arm's bench with a truth section reports the true arm's tip.
+
+    Truths: one valve held open for 3 s (no PWM ripple: the chamber at the supply), the
+    effective pressures (a lag of 0.1 s) equal the true chamber pressures, so the tip is the
+    model's ``tip_position`` at them when truth = model, and at them / 1.5 for muscles 1.5
+    times stiffer (the pressure-scale reading, sim/truth.py), which bend less; without a truth
+    section there is no tip; the base offset shifts it.
+    """
+    from softarm_ros.models.extensor_arm import ExtensorArm
+    from softarm_ros.models.extensor_muscle import ExtensorMuscle
+
+    base = dict(load_profile('extensor_arm'))
+    assert build_bench(base).step(np.full(4, 0.3), 0.1).tip is None
+    model = ExtensorArm.from_dict(section(base, 'extensor_arm'),
+                                  muscle=ExtensorMuscle.from_dict(section(base, 'extensor')))
+    bends = {}
+    for scale in (1.0, 1.5):
+        profile = {**base, 'truth': {'stiffness_scale': scale, 'base_offset': [0.001, 0.0]}}
+        bench = build_bench(profile)
+        for _ in range(90):
+            reading = bench.step([0.0, 1.0, 0.0, 0.0], 1 / 30)
+        expected = np.asarray(model.tip_position(bench.true_pressure / scale)) \
+            + [0.001, 0.0, 0.0]
+        np.testing.assert_allclose(reading.tip[:3], expected, atol=2e-6)
+        bends[scale] = np.hypot(reading.tip[0] - 0.001, reading.tip[1])
+    assert bends[1.0] > 5e-3  # it bends, visibly
+    assert bends[1.5] < 0.9 * bends[1.0]

@@ -73,7 +73,8 @@ def run_closed_loop_demo(profile: Mapping[str, Any], goals, tolerance: float = 0
 
     Returns ``open_loop_errors`` and ``closed_loop_errors`` (m, at the end of each goal's
     window), ``settle_times`` (s, closed loop, inf where never within ``tolerance``),
-    ``truth`` (the section used), ``trace`` ((T, 3): s, m, m) and ``windows``.
+    ``truth`` (the section used), ``trace`` ((T, 3): s, m, m), ``windows`` and ``ik_counters``
+    (ik_node's diagnostic counters at each window's end, per mode).
     """
     from geometry_msgs.msg import PoseStamped
     from rclpy.node import Node
@@ -86,11 +87,11 @@ def run_closed_loop_demo(profile: Mapping[str, Any], goals, tolerance: float = 0
     operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)
     operator.create_subscription(PoseStamped, 'sim/tip_truth', watch.on_truth, SENSOR_QOS)
     try:
-        windows = _drive_open_then_closed(stack, operator, watch, goals, open_hold, closed_hold,
-                                          log)
+        windows, counters = _drive_open_then_closed(stack, operator, watch, goals, open_hold,
+                                                    closed_hold, log)
     finally:
         stack.shutdown()
-    return _result(profile, goals, watch, windows, tolerance)
+    return _result(profile, goals, watch, windows, counters, tolerance)
 
 
 def run_closed_loop_on_board(profile: Mapping[str, Any], goals, tolerance: float = 0.5e-3,
@@ -166,22 +167,24 @@ def run_closed_loop_on_board(profile: Mapping[str, Any], goals, tolerance: float
                     measurement_pub.publish(msg)
 
             operator.create_timer(TRUTH_PERIOD, sample_truth)
-            windows = _drive_open_then_closed(stack, operator, watch, goals, open_hold,
-                                              closed_hold, log)
+            windows, counters = _drive_open_then_closed(stack, operator, watch, goals,
+                                                        open_hold, closed_hold, log)
         finally:
             if stack is not None:
                 stack.shutdown()
             board.stop()
-    return _result(profile, goals, watch, windows, tolerance)
+    return _result(profile, goals, watch, windows, counters, tolerance)
 
 
 def _drive_open_then_closed(stack, operator, watch, goals, open_hold: float,
-                            closed_hold: float, log) -> dict:
+                            closed_hold: float, log) -> tuple[dict, dict]:
     """
     Start ``stack`` with ``operator``; drive ``goals`` open loop, then closed loop.
 
-    Returns the windows per mode: ``(goal, start, end)`` on ``watch``'s clock. Removes and
-    destroys ``operator`` (the caller shuts the stack down).
+    Returns the windows per mode, ``(goal, start, end)`` on ``watch``'s clock, and ik_node's
+    diagnostic counters at each window's end (``corrections``, ``unmet_corrections``, ...,
+    cumulative), per mode. Removes and destroys ``operator`` (the caller shuts the stack
+    down).
     """
     from geometry_msgs.msg import PointStamped
     from rclpy.parameter import Parameter
@@ -193,6 +196,7 @@ def _drive_open_then_closed(stack, operator, watch, goals, open_hold: float,
     ik = stack.nodes['ik_node']
     stack.add_node(operator)
     windows: dict[str, list] = {'open': [], 'closed': []}
+    counters: dict[str, list] = {'open': [], 'closed': []}  # ik_node's, at each window's end
     try:
         stack.start()
         _wait(lambda: goal_pub.get_subscription_count() >= 1 and watch.now() > 0.5,
@@ -208,6 +212,7 @@ def _drive_open_then_closed(stack, operator, watch, goals, open_hold: float,
                 goal_pub.publish(msg)
                 time.sleep(hold)
                 windows[mode].append((goal, start, watch.now()))
+                counters[mode].append(dict(ik.diagnostics.counters))
                 with watch.lock:
                     trace = np.array([t[:3] for t in watch.truth])
                 error = _errors(trace, goal, start, windows[mode][-1][2])
@@ -216,10 +221,10 @@ def _drive_open_then_closed(stack, operator, watch, goals, open_hold: float,
     finally:
         stack.remove_node(operator)
         operator.destroy_node()
-    return windows
+    return windows, counters
 
 
-def _result(profile, goals, watch, windows, tolerance: float) -> dict:
+def _result(profile, goals, watch, windows, counters, tolerance: float) -> dict:
     with watch.lock:
         trace = np.array([t[:3] for t in watch.truth])
     errors = {mode: [_errors(trace, g, s, e) for g, s, e in windows[mode]] for mode in windows}
@@ -228,7 +233,7 @@ def _result(profile, goals, watch, windows, tolerance: float) -> dict:
             'closed_loop_errors': [float(e[-1, 1]) for e in errors['closed']],
             'settle_times': [settle_time(e, tolerance) for e in errors['closed']],
             'tolerance': tolerance, 'goals': np.asarray(goals, dtype=float).tolist(),
-            'trace': trace, 'windows': windows}
+            'trace': trace, 'windows': windows, 'ik_counters': counters}
 
 
 def plot_closed_loop(result: dict, path) -> None:

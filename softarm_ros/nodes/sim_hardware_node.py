@@ -85,7 +85,8 @@ class SimHardwareNode(SoftarmNode):
         ])
         self.bench = build_bench(self.profile, seed=self.params['seed'])
         # The simulated tracker: the true tip as a camera would measure it (the arm, and the
-        # Timoshenko segment with a truth section: the other benches have no true tip).
+        # Timoshenko segment and the extensor arm with a truth section: the other benches have
+        # no true tip).
         self.tracker = SimulatedTracker(truth or truth_params({'truth': {}}),
                                         seed=self.params['seed'])
         self.n_valves = self.bench.n_valves

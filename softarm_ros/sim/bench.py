@@ -56,7 +56,7 @@ class SimParams:
     angle_noise: float = quantity(1e-3, unit='rad', low=0.0,
                                   doc='tip IMU noise, standard deviation')
     oversample: int = quantity(BOARD_OVERSAMPLE, low=1, high=1000,
-                               doc="readings averaged per published pressure (the valve "
+                               doc='readings averaged per published pressure (the valve '
                                    "board's period mean)")
     conductance_spread: float = quantity(0.0, low=0.0, high=0.29,
                                          doc="relative spread of the chambers' valves")
@@ -192,22 +192,32 @@ def _true_tip(profile: Mapping[str, Any], model: str, sim) -> dict:
     """
     Return ChamberBench's true-tip arguments for a profile with a ``truth`` section.
 
-    The Timoshenko segment only (its true robot: :func:`~softarm_ros.sim.truth.
-    true_segment_section`); other robots, or no ``truth`` section: none.
+    The Timoshenko segment (its true robot: :func:`~softarm_ros.sim.truth.
+    true_segment_section`) and the extensor arm (:func:`~softarm_ros.sim.truth.
+    true_extensor_arm_tip`); other robots, or no ``truth`` section: none.
     """
-    from softarm_ros.sim.truth import true_segment_section, truth_params
+    from softarm_ros.sim.truth import true_extensor_arm_tip, true_segment_section, truth_params
 
     truth = truth_params(profile)
-    if truth is None or model != 'timoshenko':
+    if truth is None or model not in ('timoshenko', 'extensor_arm'):
         return {}
-    from softarm_ros.models.timoshenko import TimoshenkoSegment
+    if model == 'extensor_arm':
+        from softarm_ros.models.extensor_arm import ExtensorArm
+        from softarm_ros.models.extensor_muscle import ExtensorMuscle
 
-    segment = TimoshenkoSegment.from_dict(true_segment_section(section(profile, model), truth))
+        arm = ExtensorArm.from_dict(section(profile, model),
+                                    muscle=ExtensorMuscle.from_dict(section(profile, 'extensor')))
+        tip = true_extensor_arm_tip(arm, truth)
+    else:
+        from softarm_ros.models.timoshenko import TimoshenkoSegment
 
-    def tip(pressures):
-        # The model holds for 0..max_pressure; a chamber filling past it (its supply is higher,
-        # and the over-pressure vent acts on the readings) bends no further in the simulation.
-        return segment.tip_pose(np.clip(pressures, 0.0, segment.max_pressure)).tip
+        segment = TimoshenkoSegment.from_dict(true_segment_section(section(profile, model),
+                                                                   truth))
+
+        def tip(pressures):
+            # The model holds for 0..max_pressure; a chamber filling past it (its supply is
+            # higher, and the over-pressure vent acts on the readings) bends no further here.
+            return segment.tip_pose(np.clip(pressures, 0.0, segment.max_pressure)).tip
 
     return {'tip_model': tip, 'mechanical_time_constant': sim.mechanical_time_constant,
             'base_offset': truth.base_offset}

@@ -4,7 +4,9 @@ A simulated robot that is not the model, and a simulated tip tracker (ROS-free).
 Profile section ``truth`` (planar arm): the robot the simulator runs may differ from the model
 the IK and shape estimation use -- stiffer (``stiffness_scale`` multiplies every segment's E),
 a heavier or lighter dead load (``load_scale``), a base mounted ``base_offset`` away from where
-the model puts it. Without the section the truth is the model.
+the model puts it. Without the section the truth is the model. The Timoshenko segment's E and
+G scale together (:func:`true_segment_section`); the extensor arm's muscles take the pressure
+scale (:func:`true_extensor_arm_tip`).
 
 :class:`SimulatedTracker` stands in for a camera or motion-capture system: it samples the true
 tip at ``tracker_rate`` on the simulation's clock, adds white noise (``tracker_noise``, per
@@ -30,7 +32,8 @@ class TruthParams:
     SECTION: ClassVar[str] = 'truth'
 
     stiffness_scale: float = quantity(1.0, low=0.2, high=5.0,
-                                      doc="true Young's modulus / the model's, every segment")
+                                      doc="true Young's modulus / the model's, every segment "
+                                          "(extensor arm: the muscles' pressure scale)")
     load_scale: float = quantity(1.0, low=0.0, high=5.0,
                                  doc="true dead load / the model's (the arm section's)")
     base_offset: tuple[float, float] = quantity((0.0, 0.0), unit='m',
@@ -81,6 +84,25 @@ def true_segment_section(segment: Mapping[str, Any], truth: TruthParams | None) 
         if name in out:
             out[name] = float(out[name]) * truth.stiffness_scale
     return out
+
+
+def true_extensor_arm_tip(arm: Any, truth: TruthParams | None):
+    """
+    Return the true extensor arm's tip [m] as a function of its 4 chamber pressures [Pa].
+
+    The muscles' elastomer ``stiffness_scale`` times stiffer: at pressure ``p`` a muscle extends
+    and bends as the model's does at ``p / stiffness_scale`` (a linear elastic reading: the
+    pressure's work against a stiffer wall; paper 003 fits each muscle's characteristic, so a
+    stiffer batch shifts it along the pressure axis). ``load_scale`` has no effect: the arm's
+    model carries no dead load. ``arm``: the model's
+    :class:`~softarm_ros.models.extensor_arm.ExtensorArm`.
+    """
+    scale = 1.0 if truth is None else float(truth.stiffness_scale)
+
+    def tip(pressures):
+        return arm.tip_position(np.asarray(pressures, dtype=float) / scale)
+
+    return tip
 
 
 class SimulatedTracker:
