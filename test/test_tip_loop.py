@@ -16,7 +16,7 @@ from softarm_ros.demos.arm_model import demo_targets
 from softarm_ros.demos.closed_loop import MISMATCH, write_profile_with_truth
 from softarm_ros.models.discretized import arm_operating_point, PlanarArm
 from softarm_ros.profile import load_profile, section
-from softarm_ros.sim.tip_loop import run_tip_loop, settle_times, TipLoopSettings
+from softarm_ros.sim.tip_loop import final_mean_errors, run_tip_loop, settle_times, TipLoopSettings
 
 pytestmark = pytest.mark.slow
 
@@ -33,17 +33,6 @@ def _goals():
 def _profile(tmp_path, truth):
     return write_profile_with_truth(load_profile('two_segment_arm'), tmp_path / 'arm.yaml',
                                     truth=truth)
-
-
-def _final_mean_errors(run, goals, window=0.5):
-    """Per goal: the true tip's mean error [m] over the last ``window`` s of its hold."""
-    t, tip, index, _ = run.arrays()
-    out = []
-    for k, goal in enumerate(np.asarray(goals)):
-        sel = index == k
-        late = sel & (t >= t[sel][-1] - window)
-        out.append(float(np.mean(np.linalg.norm(tip[late] - goal, axis=1))))
-    return out
 
 
 def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
@@ -83,7 +72,7 @@ def test_truth_is_the_model_closed_loop_keeps_the_tip_within_0_2_mm(tmp_path):
     """
     goals = _goals()
     profile = _profile(tmp_path, {'stiffness_scale': 1.0})
-    closed = _final_mean_errors(run_tip_loop(profile, goals, 3.0, NODE_LIKE), goals)
+    closed = final_mean_errors(run_tip_loop(profile, goals, 3.0, NODE_LIKE), goals)
     assert max(closed) <= 0.2e-3, closed
 
 
@@ -155,11 +144,11 @@ def test_without_the_bench_noise_the_open_loop_holds_every_goal_within_0_2_mm(tm
     """
     goals = _goals()
     profile = _profile(tmp_path, {'stiffness_scale': 1.0})
-    bench = _final_mean_errors(run_tip_loop(profile, goals, 3.0, OPEN), goals)
+    bench = final_mean_errors(run_tip_loop(profile, goals, 3.0, OPEN), goals)
     profile['pneumatics']['pwm_frequency'] = 120.0
     profile['sim']['pressure_noise'] = 0.0
     run = run_tip_loop(profile, goals, 3.0, OPEN)
-    quiet = _final_mean_errors(run, goals)
+    quiet = final_mean_errors(run, goals)
     _, times = settle_times(run, goals, REACHED)
     print(f'\nopen loop, truth = model, mean error over the last 0.5 s of 3 s: profile bench '
           f'{np.round(np.array(bench) * 1e3, 3)} mm, quiet bench '

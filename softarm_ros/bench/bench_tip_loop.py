@@ -24,16 +24,6 @@ MISMATCH_HOLD = 5.0  # s per goal
 SAME_HOLD = 3.0  # s per goal, truth = model (judged on the mean of its last 0.5 s)
 
 
-def _mean_final_errors(run, goals, window: float = 0.5) -> np.ndarray:
-    t, tip, index, _ = run.arrays()
-    out = []
-    for k, goal in enumerate(np.asarray(goals)):
-        sel = index == k
-        late = sel & (t >= t[sel][-1] - window)
-        out.append(float(np.mean(np.linalg.norm(tip[late] - goal, axis=1))))
-    return np.array(out)
-
-
 def measure(seeds) -> list[dict]:
     """Rows per case: worst over ``seeds`` of each goal's figures (mm, s)."""
     from pathlib import Path
@@ -42,7 +32,12 @@ def measure(seeds) -> list[dict]:
     from softarm_ros.demos.closed_loop import MISMATCH, write_profile_with_truth
     from softarm_ros.models.discretized import arm_operating_point, PlanarArm
     from softarm_ros.profile import load_profile, section
-    from softarm_ros.sim.tip_loop import run_tip_loop, settle_times, TipLoopSettings
+    from softarm_ros.sim.tip_loop import (
+        final_mean_errors,
+        run_tip_loop,
+        settle_times,
+        TipLoopSettings,
+    )
 
     base = load_profile('two_segment_arm')
     arm = section(base, 'arm')
@@ -60,8 +55,8 @@ def measure(seeds) -> list[dict]:
                                                           settings, seed=seed), goals, REACHED)
                 finals.append(final)
                 times.append(settle)
-                means.append(_mean_final_errors(run_tip_loop(same, goals, SAME_HOLD, settings,
-                                                             seed=seed), goals))
+                means.append(final_mean_errors(run_tip_loop(same, goals, SAME_HOLD, settings,
+                                                            seed=seed), goals))
             finals, times, means = np.array(finals), np.array(times), np.array(means)
             rows.append({'case': f'E +15 %, load +20 %, {mode} loop', 'seeds': len(seeds),
                          'final_error_mm': _per_goal(finals.max(axis=0) * 1e3),

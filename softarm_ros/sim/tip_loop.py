@@ -193,3 +193,14 @@ def settle_times(run: TipLoopRun, goals, tolerance: float) -> tuple[list, list]:
             times.append(math.inf)
         errors.append(float(err[-1]))
     return errors, times
+
+
+def final_mean_errors(run: TipLoopRun, goals, window: float = 0.5) -> list:
+    """Per goal: the true tip's mean error [m] over the last ``window`` simulated s of its hold."""
+    t, tip, index, _ = run.arrays()
+    out = []
+    for k, goal in enumerate(np.asarray(goals, dtype=float)):
+        sel = index == k
+        late = sel & (t >= t[sel][-1] - window)
+        out.append(float(np.mean(np.linalg.norm(tip[late] - goal, axis=1))))
+    return out
