@@ -212,7 +212,7 @@ def _drive_open_then_closed(stack, operator, watch, goals, open_hold: float,
                 goal_pub.publish(msg)
                 time.sleep(hold)
                 windows[mode].append((goal, start, watch.now()))
-                counters[mode].append(dict(ik.diagnostics.counters))
+                counters[mode].append(ik.diagnostics.counts())
                 with watch.lock:
                     trace = np.array([t[:3] for t in watch.truth])
                 error = _errors(trace, goal, start, windows[mode][-1][2])

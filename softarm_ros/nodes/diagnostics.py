@@ -44,6 +44,11 @@ class Diagnostics:
             self.counters[key] = self.counters.get(key, 0) + increment
             return self.counters[key]
 
+    def counts(self) -> dict[str, int]:
+        """Return a copy of the counters (safe while another thread counts)."""
+        with self._lock:
+            return dict(self.counters)
+
     def update(self, level: int, message: str, **values: Any) -> None:
         """Record the current status (sent at the next :meth:`publish`)."""
         with self._lock:
