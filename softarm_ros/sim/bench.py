@@ -202,12 +202,9 @@ def _true_tip(profile: Mapping[str, Any], model: str, sim) -> dict:
     if truth is None or model not in ('timoshenko', 'extensor_arm'):
         return {}
     if model == 'extensor_arm':
-        from softarm_ros.models.extensor_arm import ExtensorArm
-        from softarm_ros.models.extensor_muscle import ExtensorMuscle
+        from softarm_ros.ik.goal import goal_model
 
-        arm = ExtensorArm.from_dict(section(profile, model),
-                                    muscle=ExtensorMuscle.from_dict(section(profile, 'extensor')))
-        tip = true_extensor_arm_tip(arm, truth)
+        tip = true_extensor_arm_tip(goal_model(profile), truth)  # the IK's model, made true
     else:
         from softarm_ros.models.timoshenko import TimoshenkoSegment
 
