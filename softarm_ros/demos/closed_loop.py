@@ -100,11 +100,14 @@ def run_closed_loop_on_board(profile: Mapping[str, Any], goals, tolerance: float
     """
     :func:`run_closed_loop_demo` through the hardware link: ``softarm bringup --port``.
 
-    The simulated Arduino on a real pseudo-terminal runs the chambers; the true arm (the
+    The simulated Arduino on a real pseudo-terminal runs the chambers, and the true arm (the
     profile's ``truth`` section) is driven by the mean chamber pressures the board's plant
-    integrates (:class:`~softarm_ros.sim.arm.ArmMechanics`, every ``TRUTH_PERIOD``), and a
-    :class:`~softarm_ros.sim.truth.SimulatedTracker` on it publishes ``tip_measurement``,
-    stamped with its capture time (wall clock: there is no simulated clock on the link).
+    integrates (:class:`~softarm_ros.sim.arm.ArmMechanics`, every ``TRUTH_PERIOD``), both in a
+    process of their own (:class:`~softarm_ros.sim.board_process.BoardProcess`: the board and
+    the arm keep physical time whatever this process's threads do). A
+    :class:`~softarm_ros.sim.truth.SimulatedTracker` on each true-tip sample publishes
+    ``tip_measurement`` from here, stamped with its capture time (wall clock: there is no
+    simulated clock on the link).
     Returns what :func:`run_closed_loop_demo` returns.
     """
     import tempfile
@@ -113,51 +116,43 @@ def run_closed_loop_on_board(profile: Mapping[str, Any], goals, tolerance: float
     from rclpy.node import Node
     from rclpy.time import Time
     from softarm_ros.demos.stack import _Watch, TRUTH_PERIOD
-    from softarm_ros.hardware.sim_arduino import from_profile
-    from softarm_ros.models.discretized import PlanarArm
     from softarm_ros.nodes._bringup import Bringup
     from softarm_ros.nodes.base import BASE_FRAME
     from softarm_ros.nodes.qos import SENSOR_QOS
-    from softarm_ros.profile import section
-    from softarm_ros.sim.arm import ArmMechanics
-    from softarm_ros.sim.bench import arm_operating_point, build_bench
-    from softarm_ros.sim.truth import SimulatedTracker, true_arm_section, truth_params
+    from softarm_ros.sim.board_process import BoardProcess
+    from softarm_ros.sim.truth import SimulatedTracker, truth_params
 
     truth = truth_params(profile) or truth_params({'truth': {}})
-    load = tuple(truth.load_scale * f for f in arm_operating_point(profile)[0])
-    true_arm = PlanarArm.from_dict(true_arm_section(section(profile, 'arm'), truth))
-    mechanics = ArmMechanics(true_arm, load, build_bench(profile).time_constant)
     tracker = SimulatedTracker(truth, seed=seed)
-    offset = np.asarray(truth.base_offset, dtype=float)
     watch = _Watch()
+    start = time.monotonic()
+    last = {'wall': 0.0}
+
+    def on_tip(sample: tuple) -> None:
+        # The board's process samples the true arm on its own clock; the tracker sees each.
+        now = sample[0] - start
+        with watch.lock:
+            watch.truth.append((now, *sample[1:]))
+            tracker.advance(last['wall'], now, np.asarray(sample[1:3], dtype=float))
+            last['wall'] = now
+
     with tempfile.TemporaryDirectory(prefix='softarm_closed_loop_') as tmp:
         link = f'{tmp}/ttySOFTARM'
-        board = from_profile(profile, link=link, seed=seed).start()
+        board = BoardProcess(profile, link, seed=seed, truth_period=TRUTH_PERIOD,
+                             on_tip=on_tip).start()
         stack = None
         try:
             stack = Bringup(profile, mode='port', port=link, executor='events')
             operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)
             measurement_pub = operator.create_publisher(PointStamped, 'tip_measurement',
                                                         SENSOR_QOS)
-            start = time.monotonic()
-            last = {'integral': board.pressure_integral, 'wall': 0.0}
 
-            def sample_truth() -> None:
-                # The mean chamber pressures since the last update drive the arm's lag (an
-                # instantaneous sample would alias the 30 Hz PWM ripple).
+            def publish_measurements() -> None:
                 now = time.monotonic() - start
-                (t0, i0), (t1, i1) = last['integral'], board.pressure_integral
-                last['integral'] = (t1, i1)
-                if t1 <= t0:
-                    return
-                shape = mechanics.update((i1 - i0) / (t1 - t0), t1 - t0)
-                tip = np.asarray(shape.tip[:2], dtype=float) + offset
-                with watch.lock:
-                    watch.truth.append((now, float(tip[0]), float(tip[1]), float(shape.tip[2])))
-                tracker.advance(last['wall'], now, tip)
-                last['wall'] = now
                 clock = operator.get_clock().now().nanoseconds
-                for sampled, point in tracker.due(now):
+                with watch.lock:
+                    due = tracker.due(now)
+                for sampled, point in due:
                     msg = PointStamped()
                     msg.header.frame_id = BASE_FRAME
                     # Stamped with its capture time, as a tracker stamps it.
@@ -166,7 +161,7 @@ def run_closed_loop_on_board(profile: Mapping[str, Any], goals, tolerance: float
                     msg.point.x, msg.point.y = float(point[0]), float(point[1])
                     measurement_pub.publish(msg)
 
-            operator.create_timer(TRUTH_PERIOD, sample_truth)
+            operator.create_timer(TRUTH_PERIOD / 2.0, publish_measurements)
             windows, counters = _drive_open_then_closed(stack, operator, watch, goals,
                                                         open_hold, closed_hold, log)
         finally:

@@ -144,7 +144,9 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
 
     The board's plant gives the true chamber pressures; :class:`ArmMechanics` turns them into
     the arm's true tip (what a motion-capture system would see), updated every
-    ``TRUTH_PERIOD`` s. Times are wall seconds here (there is no simulated clock on the link).
+    ``TRUTH_PERIOD`` s; board and arm run in a process of their own
+    (:class:`~softarm_ros.sim.board_process.BoardProcess`), as a real board is a chip of its
+    own. Times are wall seconds here (there is no simulated clock on the link).
     Board, bridge and controllers run with the profile's own settings, exactly as
     ``softarm bringup PROFILE --port`` starts them (``executor`` as its ``--executor``).
 
@@ -159,18 +161,24 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
     from geometry_msgs.msg import PointStamped, PoseStamped
     from nav_msgs.msg import Path
     from rclpy.node import Node
-    from softarm_ros.hardware.sim_arduino import from_profile
     from softarm_ros.nodes._bringup import Bringup
     from softarm_ros.nodes.qos import COMMAND_QOS
-    from softarm_ros.sim.arm import ArmMechanics
-    from softarm_ros.sim.bench import arm_model, arm_operating_point, build_bench
+    from softarm_ros.sim.board_process import BoardProcess
 
-    sim = build_bench(profile)  # only for the profile's mechanical lag and load
-    mechanics = ArmMechanics(arm_model(profile), arm_operating_point(profile)[0],
-                             sim.time_constant)
+    watch = _Watch()
+    start = time.monotonic()
+
+    def on_tip(sample: tuple) -> None:
+        # The board's process samples the true arm (the chambers' mean pressures since the
+        # last sample drive its lag: an instantaneous sample every TRUTH_PERIOD, the 30 Hz PWM
+        # period, would alias the valve ripple into a bias of several kPa).
+        with watch.lock:
+            watch.truth.append((sample[0] - start, *sample[1:]))
+
     with tempfile.TemporaryDirectory(prefix='softarm_demo_') as tmp:
         link = f'{tmp}/ttySOFTARM'
-        board = from_profile(profile, link=link, seed=seed).start()
+        board = BoardProcess(profile, link, seed=seed, truth_period=TRUTH_PERIOD,
+                             on_tip=on_tip).start()
         stack = recorder = None
         link_stats: dict = {}
         try:
@@ -181,29 +189,10 @@ def run_arm_stack_on_board(profile: Mapping[str, Any], goals, tolerance: float =
                 from softarm_ros.recording.recorder import attach_recorder
 
                 recorder = attach_recorder(stack, record, profile)
-            watch = _Watch()
             operator = Node('demo_operator', namespace=stack.namespace, context=stack.context)
             operator.create_subscription(PoseStamped, 'tip_pose', watch.on_tip, COMMAND_QOS)
             operator.create_subscription(Path, 'shape', watch.on_shape, COMMAND_QOS)
             goal_pub = operator.create_publisher(PointStamped, 'tip_goal', COMMAND_QOS)
-            start = time.monotonic()
-            last = {'integral': board.pressure_integral}
-
-            def sample_truth() -> None:
-                # The chamber pressures' mean since the last update drives the arm's lag:
-                # sampling the instantaneous pressure every TRUTH_PERIOD (= the 30 Hz PWM
-                # period) would alias the valve ripple into a bias of several kPa.
-                now = time.monotonic()
-                (t0, i0), (t1, i1) = last['integral'], board.pressure_integral
-                last['integral'] = (t1, i1)
-                if t1 <= t0:
-                    return
-                shape = mechanics.update((i1 - i0) / (t1 - t0), t1 - t0)
-                x, y, heading = (float(v) for v in shape.tip)
-                with watch.lock:
-                    watch.truth.append((now - start, x, y, heading))
-
-            operator.create_timer(TRUTH_PERIOD, sample_truth)
             # A recorder subscribes to tip_goal too: wait for it, so the first goal is recorded.
             results = _drive_goals(stack, operator, goal_pub, watch, goals, tolerance, log,
                                    ready_after=0.5, what='the stack and the board to come up',
