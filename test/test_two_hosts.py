@@ -34,7 +34,6 @@ import pytest
 from softarm_ros.bench._netns import NetnsRefused, TwoHosts
 from softarm_ros.bench._stack import interrupt
 from softarm_ros.demos.arm_model import demo_targets
-from softarm_ros.hardware.sim_arduino import from_profile
 from softarm_ros.models.discretized import arm_operating_point, PlanarArm
 from softarm_ros.profile import load_profile, section
 
@@ -76,8 +75,7 @@ def test_split_stack_reaches_goals_and_survives_a_link_cut(tmp_path):
     goals = demo_targets(PlanarArm.from_dict(arm_section), arm_operating_point(arm_section)[0])
     hosts = _open_hosts()
     link = str(tmp_path / 'ttySOFTARM')
-    board = from_profile(profile, link=link, seed=0).start()
-    truth = BoardTruth(board, profile)
+    truth = board = BoardTruth(profile, link)
     python = sys.executable
     procs = []
     try:
@@ -108,7 +106,7 @@ def test_split_stack_reaches_goals_and_survives_a_link_cut(tmp_path):
         cut_end = time.monotonic()
         held_error = truth.error_at_end(held, cut_start, cut_end)
         assert held_error <= REACHED, f'the arm left its goal during the cut: {held_error} m'
-        vents = [e for e in list(board.events)
+        vents = [e for e in board.events
                  if e['event'] == 'vent' and e.get('reason') == 'watchdog']
         assert not vents, [(e, round(e['mono'] - cut_start, 3)) for e in vents]
 
@@ -126,7 +124,6 @@ def test_split_stack_reaches_goals_and_survives_a_link_cut(tmp_path):
     finally:
         results = [_finish(proc) for proc in procs]
         truth.close()
-        board.stop()
         hosts.close()
     for rc, text in results:
         assert rc == 0 and 'Traceback' not in text, text

@@ -2,7 +2,8 @@
 The valve path holds under a flood of goals and slow solves (bringup's thread isolation).
 
 ``softarm bringup two_segment_arm`` runs as a real subprocess, with ``--sim`` or with ``--port``
-on the simulated Arduino (a real pseudo-terminal, held by this test process); an operator
+on the simulated Arduino (a real pseudo-terminal; the board and the true arm run in a process
+of their own, ``softarm_ros.sim.board_process``, as a real board is a chip of its own); an operator
 process floods ``tip_goal`` with random goals at 1 kHz for 30 s and ends with one reachable
 goal. While it does, the pressure readings and the valve commands keep their 30 Hz, no gap
 exceeds three report periods, the board never vents on its watchdog, and the last goal is
@@ -18,8 +19,8 @@ Truths: the final goal is the model tip at (20, −20) kPa (reachable by constru
 tip comes from the simulator (``sim/tip_truth``) or, on the board, from the board's own chamber
 pressures through the arm mechanics (as the demo computes it).
 
-Machine condition: the 2-core test machine, with this test's four processes (stack, flood,
-board/probe, pytest) and whatever else the suite or a CI neighbour runs; the bounds also hold
+Machine condition: the 2-core test machine, with this test's processes (stack, solver, flood,
+board, pytest) and whatever else the suite or a CI neighbour runs; the bounds also hold
 under ``make test-stress`` (two CPU burners beside the suite).
 """
 
@@ -40,7 +41,6 @@ import numpy as np
 import pytest
 from ros_harness import RosHarness, wait_until
 from softarm_ros.bench._stack import interrupt
-from softarm_ros.hardware.sim_arduino import from_profile
 from softarm_ros.profile import load_profile
 from std_msgs.msg import Float64MultiArray
 
@@ -90,23 +90,6 @@ def _stop(proc: subprocess.Popen) -> tuple[int, str]:
     return rc, err
 
 
-class _BoardTruth(BoardTruth):
-    """The simulated board in this process, started here, and the arm's true tip from it."""
-
-    def __init__(self, link: str) -> None:
-        profile = load_profile(PROFILE)
-        super().__init__(from_profile(profile, link=link, seed=0).start(), profile, PERIOD)
-
-    def watchdog_vents(self) -> list[tuple[float, dict]]:
-        """(monotonic time [s], event) of every watchdog vent of the board."""
-        return [(e['mono'], e) for e in list(self.board.events)
-                if e['event'] == 'vent' and e.get('reason') == 'watchdog']
-
-    def close(self) -> None:
-        super().close()
-        self.board.stop()
-
-
 def _reached(tips, goal, after: float, within: float) -> float | None:
     """Seconds after ``after`` when the tip came within tolerance and held, or None."""
     t = np.array([s[0] for s in tips])
@@ -126,8 +109,8 @@ def _run_flood(mode: tuple, truth_of, watchdog_vents, ros: RosHarness, pressures
     stack = _bringup(*mode)
     flood = None
     machine = ['machine: not sampled']
-    # The simulated board and the recorders share this process with the whole test session: a
-    # full collection of its heap would stall the board as no real board stalls. The collector
+    # The recorders share this process with the whole test session: a full collection of its
+    # heap would stall them, and the gaps they measure would be this process's. The collector
     # waits until the flood is over (30 s of recorded messages is a few MB).
     gc.collect()
     gc.disable()
@@ -195,7 +178,7 @@ def test_goal_flood_on_the_simulated_bench():
 @pytest.mark.timeout(300)
 def test_goal_flood_on_the_board_over_a_pty(tmp_path):
     link = str(tmp_path / 'ttySOFTARM')
-    board = _BoardTruth(link)
+    board = BoardTruth(load_profile(PROFILE), link, period=PERIOD)
     ros = RosHarness()
     pressures = ros.record_sensor('pressure', Float64MultiArray)
     commands = ros.record('valve_command', Float64MultiArray)
@@ -296,7 +279,7 @@ def test_port_stack_holds_its_rate_beside_two_cpu_burners(tmp_path):
     from softarm_ros.bench._load import CpuBurners
 
     link = str(tmp_path / 'ttySOFTARM')
-    board = _BoardTruth(link)
+    board = BoardTruth(load_profile(PROFILE), link, period=PERIOD)
     ros = RosHarness()
     pressures = ros.record_sensor('pressure', Float64MultiArray)
     stack = _bringup('--port', link)
