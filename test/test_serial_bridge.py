@@ -38,6 +38,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.hardware]
 
 VENT_BOUND = 0.25  # s, board vents after the last valid frame
 ERROR_BOUND = 0.5  # s, bridge diagnostics ERROR after the link dies
+# s of streaming after the bridge first drives the valves, before it is signalled: a participant
+# joining the domain can hold a publish of any rclpy process, the bridge's I/O thread with its
+# heartbeats included, for ~0.35 s in the first 1.3 s after the join (docs/architecture.md, "A
+# new participant"); this test is about the shutdown, not the join.
+JOIN_SETTLE = 2.0
 RECONNECT_BOUND = 5.0  # s, bridge back after the board returns
 PATTERNS = [(0.1, 0.2, 0.3, 0.4), (0.4, 0.3, 0.2, 0.1), (0.2, 0.2, 0.2, 0.2),
             (0.3, 0.1, 0.4, 0.2)]
@@ -379,21 +384,26 @@ def test_host_dies_board_vents(ros, tmp_path, sig):
     try:
         probe.stream([(0.3, 0.3, 0.3, 0.3)])
         assert wait_until(lambda: sim.duties.any(), 30.0), 'bridge process never drove valves'
+        time.sleep(JOIN_SETTLE)
         probe.stop_stream()
         time.sleep(0.1)
         t_signal = time.monotonic()
         proc.send_signal(sig)
         assert proc.wait(10) is not None
         assert wait_until(lambda: not sim.duties.any(), 2.0)
+        # what the board saw around the signal, for a failure's message: (s after it, event)
+        seen = [(round(e['mono'] - t_signal, 4), {k: v for k, v in e.items()
+                                                  if k not in ('mono', 'time')})
+                for e in list(sim.events) if e['mono'] >= t_signal - 0.5]
         vent = [e for e in sim.events if e['event'] == 'vent' and e['mono'] >= t_signal][0]
-        assert vent['mono'] - t_signal <= VENT_BOUND
+        assert vent['mono'] - t_signal <= VENT_BOUND, seen
         if sig == signal.SIGKILL:
-            assert vent['reason'] == 'watchdog'
-            assert vent['since_last_frame'] <= VENT_BOUND
+            assert vent['reason'] == 'watchdog', seen
+            assert vent['since_last_frame'] <= VENT_BOUND, seen
             print(f'\nhost killed: board vented {vent["since_last_frame"] * 1e3:.1f} ms after '
                   f'the last frame, {(vent["mono"] - t_signal) * 1e3:.1f} ms after SIGKILL')
         else:
-            assert vent['reason'] == 'host'  # the bridge's own Vent on shutdown
+            assert vent['reason'] == 'host', seen  # the bridge's own Vent on shutdown
     finally:
         probe.stop_stream()
         if proc.poll() is None:
