@@ -23,7 +23,7 @@ class BoardTruth:
 
     @property
     def events(self) -> list[dict]:
-        """The board's events so far (a copy)."""
+        """Return the board's events so far (a copy)."""
         return list(self.process.events)
 
     def snapshot(self) -> list[tuple[float, float, float]]:

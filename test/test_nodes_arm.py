@@ -33,6 +33,7 @@ from std_msgs.msg import Float64MultiArray
 PROFILE = 'two_segment_arm'
 SETTLE = 5.0  # s of simulated time allowed per goal
 PREDICTED_TOLERANCE = 1e-3  # m, tip_pose vs goal
+PREDICTED_SAMPLES = 5  # tip_pose messages judged, all published after the goal's window
 TRUE_TOLERANCE = 2e-3  # m, simulated true tip vs goal
 WALL_TIMEOUT = 90.0  # s, per wait, generous for a loaded 2-core machine
 
@@ -104,7 +105,14 @@ def reach(ros, rec, goal) -> dict:
     outside = np.flatnonzero(errors > TRUE_TOLERANCE)
     settle = times[outside[-1] + 1] if outside.size and outside[-1] + 1 < len(times) else (
         0.0 if not outside.size else math.inf)
-    predicted = float(np.median([tip_error(m, goal) for m in rec['tip'].messages()[-10:]]))
+    # shape_node publishes at 30 Hz of wall time, and lockstep runs up to 50x faster than real
+    # time: a fast machine covers the SETTLE s in a few of its periods. The prediction is
+    # judged on the tip_pose messages published after the window (the goal still held).
+    published = len(rec['tip'])
+    wait_until(lambda: len(rec['tip']) >= published + PREDICTED_SAMPLES, WALL_TIMEOUT,
+               'tip_pose after the window')
+    predicted = float(np.median([tip_error(m, goal)
+                                 for m in rec['tip'].messages()[published:]]))
     return {'true_error': float(errors[-1]), 'predicted_error': predicted, 'settle': settle}
 
 
