@@ -24,7 +24,7 @@ model at 100 Hz, steady error under 1.5 kPa; the 30 Hz PWM ripple itself is ±5.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -77,6 +77,19 @@ class PressureControllerParams:
                   where: str = 'profile') -> 'PressureControllerParams':
         """Build from a ``pressure_controller`` section (the typed loader's checks)."""
         return build(cls, data, where, cls.SECTION)
+
+    def on_board(self, max_duty: float, pressure_full_scale: float) -> 'PressureControllerParams':
+        """
+        Return these gains limited to a board: its duty ceiling and its sensor's readings.
+
+        ``max_duty`` (0..1) caps the duty; the plausible readings are those of a sensor of
+        ``pressure_full_scale`` [Pa] (:func:`~softarm_ros.control.plausibility.pressure_range`:
+        the extensor arm's sensor reads to 600 kPa, so the default 207 kPa range would take its
+        readings for a broken sensor and vent). ``pressure_controller_node`` and the lockstep
+        tip loop both build their PI this way.
+        """
+        low, high = pressure_range(pressure_full_scale)
+        return replace(self, upper=max(max_duty, 1e-9), min_measurement=low, max_measurement=high)
 
     @classmethod
     def from_yaml(cls, path) -> 'PressureControllerParams':

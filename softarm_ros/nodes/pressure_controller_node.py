@@ -19,7 +19,6 @@ import numpy as np
 from softarm_ros.control.filters import FirstOrderLowPass
 from softarm_ros.control.pressure import PressureController, PressureControllerParams
 from softarm_ros.hardware.board import hardware_limits
-from softarm_ros.hardware.plausibility import pressure_range
 from softarm_ros.nodes.base import sensor_timeout_param, ValveCommandingNode
 from softarm_ros.nodes.diagnostics import OK, WARN
 from softarm_ros.nodes.params import Param
@@ -40,7 +39,7 @@ class PressureControllerNode(ValveCommandingNode):
         valves = int(limits.get('valves', 4))
         supply = pneumatic_params(self.profile).supply_pressure
         gains = self.profile.section(PressureControllerParams)
-        self._measurement_range = pressure_range(limits['pressure_full_scale'])
+        self._pressure_full_scale = limits['pressure_full_scale']
         self.params = self.declare([
             Param('n_chambers', valves, 'number of chambers / valves', 1, 64,
                   read_only=True),
@@ -76,11 +75,9 @@ class PressureControllerNode(ValveCommandingNode):
 
     def _pi_params(self) -> PressureControllerParams:
         p = self.params
-        low, high = self._measurement_range
         return PressureControllerParams(proportional_gain=p['kp'], integral_gain=p['ki'],
-                                        vent_below=p['vent_below'],
-                                        upper=max(p['max_duty'], 1e-9),
-                                        min_measurement=low, max_measurement=high)
+                                        vent_below=p['vent_below']).on_board(
+            p['max_duty'], self._pressure_full_scale)
 
     def on_parameters_changed(self, changes: dict) -> None:
         """Apply new gains at the next reading; the controller state is kept."""

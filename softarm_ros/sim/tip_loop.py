@@ -14,13 +14,11 @@ Units: s (simulated), m, Pa.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
 import numpy as np
-from softarm_ros.control.plausibility import pressure_range
 from softarm_ros.control.pressure import PressureController, PressureControllerParams
 from softarm_ros.control.tip_correction import BACK_CALCULATE, CorrectedGoal, TipCorrectionParams
 from softarm_ros.hardware.board import hardware_limits
@@ -90,12 +88,9 @@ def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
     bench = build_bench(profile, seed=seed)
     limits = hardware_limits(profile)
     dt = 1.0 / float(limits['sensor_rate'])
-    # As pressure_controller_node builds it: the duty limit, and the readings' plausible range
-    # from the board's sensor (the extensor arm's reaches 600 kPa, not the default 207 kPa).
-    low, high = pressure_range(limits['pressure_full_scale'])
-    gains = dataclasses.replace(PressureControllerParams.from_dict(
-        profile.get('pressure_controller') or {}), upper=max(limits['max_duty'], 1e-9),
-        min_measurement=low, max_measurement=high)
+    # As pressure_controller_node builds it: limited to the board's duty and sensor.
+    gains = PressureControllerParams.from_dict(profile.get('pressure_controller') or {}) \
+        .on_board(limits['max_duty'], limits['pressure_full_scale'])
     n_chambers = len(bench.true_pressure)
     controller = PressureController(n_chambers, gains)
     # No wall-clock deadline: beside four CPU burners, a seeded open-loop run once ended a goal
