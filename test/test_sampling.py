@@ -2,16 +2,18 @@
 One report period of a simulated bench (sim/sampling.py): the oversampled reading and the lag.
 
 Truths: the exact solution of a first-order lag under a constant input, x(t) = u + (x0 - u)
-exp(-t / tau); the chunk-by-chunk recurrence the benches ran before it was vectorised; the
-plant's own trace.
+exp(-t / tau), and its time-mean u + (x0 - u) tau / T (1 - exp(-T / tau)); the chunk-by-chunk
+recurrence the benches ran before it was vectorised; numerical quadrature (scipy) of the
+piecewise exact solution; the plant's own trace.
 """
 
 import copy
 import math
 
 import numpy as np
+from scipy.integrate import quad
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
-from softarm_ros.sim.sampling import lag_through, oversampled_period
+from softarm_ros.sim.sampling import lag_mean_through, lag_through, oversampled_period
 from softarm_ros.sim.sensors import Sensor, SensorParams
 
 
@@ -32,6 +34,35 @@ def test_lag_equals_the_chunk_by_chunk_recurrence():
     for h, row in zip(lengths, u, strict=True):
         x = x + (1.0 - math.exp(-h / 0.07)) * (row - x)
     np.testing.assert_allclose(lag_through(state, u, lengths, 0.07), x, rtol=1e-12, atol=1e-9)
+
+
+def test_lag_mean_under_a_constant_input_is_the_exact_mean():
+    lengths = np.array([0.003, 0.0005, 0.011, 0.0042])
+    u = np.array([[2000.0, -500.0]] * lengths.size)
+    x0 = np.array([100.0, 300.0])
+    end, mean = lag_mean_through(x0, u, lengths, 0.1)
+    total = lengths.sum()
+    np.testing.assert_allclose(end, lag_through(x0, u, lengths, 0.1), rtol=1e-12)
+    np.testing.assert_allclose(mean, u[0] + (x0 - u[0]) * 0.1 / total *
+                               -math.expm1(-total / 0.1), rtol=1e-12)
+
+
+def test_lag_mean_is_the_quadrature_of_the_piecewise_solution():
+    rng = np.random.default_rng(5)
+    tau, lengths = 0.07, rng.uniform(1e-4, 5e-3, 20)
+    u, x0 = rng.normal(0.0, 1e4, 20), 300.0
+    starts = np.concatenate([[0.0], np.cumsum(lengths)])
+    chunk_start = [x0]
+    for h, uj in zip(lengths, u, strict=True):
+        chunk_start.append(uj + (chunk_start[-1] - uj) * math.exp(-h / tau))
+
+    def x(t):
+        j = min(int(np.searchsorted(starts, t, side='right')) - 1, lengths.size - 1)
+        return u[j] + (chunk_start[j] - u[j]) * math.exp(-(t - starts[j]) / tau)
+
+    integral = sum(quad(x, a, b)[0] for a, b in zip(starts[:-1], starts[1:], strict=True))
+    _, mean = lag_mean_through(np.array([x0]), u[:, None], lengths, tau)
+    np.testing.assert_allclose(mean, [integral / starts[-1]], rtol=1e-9)
 
 
 def test_reading_is_the_mean_of_the_plant_at_each_chunks_end_and_draws_as_per_chunk_calls():

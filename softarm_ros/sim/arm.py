@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from softarm_ros.models.chambers import chamber_setpoints, segment_pressures  # noqa: F401
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant
-from softarm_ros.sim.sampling import BOARD_OVERSAMPLE, lag_through, oversampled_period
+from softarm_ros.sim.sampling import BOARD_OVERSAMPLE, lag_mean_through, oversampled_period
 from softarm_ros.sim.sensors import board_pressure_sensor_params, Sensor, SensorParams
 
 CHAMBERS = ('seg1_A', 'seg1_B', 'seg2_A', 'seg2_B')
@@ -196,10 +196,13 @@ class ArmBench:
         reading, ends, lengths = oversampled_period(self.plant, self.pressure_sensor, dt,
                                                     self.oversample)
         # The lag is linear: lagging each chunk's signed segment pressures is lagging the
-        # segment pressures of the chamber pressures.
-        self._effective = lag_through(self._effective, ends[:, 0::2] - ends[:, 1::2], lengths,
-                                      self.time_constant)
-        self._shape = self._solve(self._effective.copy())
+        # segment pressures of the chamber pressures. The shape reported is the period's mean
+        # (the valves' PWM makes the instantaneous one ripple about it at the PWM frequency, up
+        # to +-0.4 mm at the demo's far goals): a sample at the period's end is always the same
+        # PWM phase, a bias that a tracker sampling in step would feed the closed loop.
+        self._effective, mean = lag_mean_through(self._effective, ends[:, 0::2] - ends[:, 1::2],
+                                                 lengths, self.time_constant)
+        self._shape = self._solve(mean)
         x, y, heading = (float(v) for v in self._shape.tip)
         x, y = x + float(self.base_offset[0]), y + float(self.base_offset[1])
         points = np.asarray(self._shape.points, dtype=float)

@@ -21,7 +21,7 @@ from softarm_ros.hardware.board import hardware_limits, hardware_params
 from softarm_ros.profile import ProfileError, section
 from softarm_ros.schema import build, quantity
 from softarm_ros.sim.pneumatics import PneumaticParams, PneumaticPlant, pneumatics_from_profile
-from softarm_ros.sim.sampling import BOARD_OVERSAMPLE, lag_through, oversampled_period
+from softarm_ros.sim.sampling import BOARD_OVERSAMPLE, lag_mean_through, oversampled_period
 from softarm_ros.sim.sensors import (
     board_pressure_sensor_params,
     pressure_sensor_params,
@@ -468,12 +468,13 @@ class ChamberBench(_PlantBench):
         self.plant.set_duty(self._duty)
         reading, ends, lengths = oversampled_period(self.plant, self.pressure_sensor, duration,
                                                     self.oversample)
-        if self.tip_model is not None:
-            self._effective = lag_through(self._effective, ends, lengths, self.time_constant)
         tip = None
         if self.tip_model is not None:
-            x, y, z = np.asarray(self.tip_model(self._effective.copy()), dtype=float).reshape(3) \
-                + self.base_offset
+            # The tip over the period, as ArmBench reports it: the mean of the lagged pressures
+            # (the PWM's ripple averaged, not sampled at the same phase every period).
+            self._effective, mean = lag_mean_through(self._effective, ends, lengths,
+                                                     self.time_constant)
+            x, y, z = np.asarray(self.tip_model(mean), dtype=float).reshape(3) + self.base_offset
             tip = (float(x), float(y), float(z), 0.0)
         return BenchReading(time=self.plant.time, pressure=reading,
                             joint_names=self.joint_names, joint_positions=np.zeros(0), tip=tip)

@@ -56,3 +56,28 @@ def lag_through(state: np.ndarray, inputs: np.ndarray, lengths: np.ndarray,
     weights = -np.expm1(-lengths / time_constant) * np.exp(-after / time_constant)
     return math.exp(-float(lengths.sum()) / time_constant) * np.asarray(state, dtype=float) \
         + weights @ np.asarray(inputs, dtype=float)
+
+
+def lag_mean_through(state: np.ndarray, inputs: np.ndarray, lengths: np.ndarray,
+                     time_constant: float) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return a first-order lag's state after ``inputs`` (M, K) and its time-mean over them.
+
+    Each input ``u_j`` is held for ``lengths[j]`` [s] (as :func:`lag_through`). Within chunk j,
+    starting from ``s_j``, x(t) = u_j + (s_j - u_j) exp(-t / tau), so its integral over the
+    chunk is u_j h_j + (s_j - u_j) tau (1 - r_j), r_j = exp(-h_j / tau); the chunk starts
+    s_j = exp(-L_j / tau) x0 + sum_{i < j} (1 - r_i) exp(-(L_j - L_{i+1}) / tau) u_i, with L_j
+    the chunk's start time. The mean is what the elastomer's shape averages to over a report
+    period: with the valves' PWM, the instantaneous state ripples at the PWM frequency about it.
+    """
+    lengths = np.asarray(lengths, dtype=float)
+    inputs = np.asarray(inputs, dtype=float)
+    state = np.asarray(state, dtype=float)
+    starts = np.concatenate([[0.0], np.cumsum(lengths)])  # L_0 .. L_M
+    decay = -np.expm1(-lengths / time_constant)  # 1 - r_j
+    gap = starts[:-1, None] - starts[None, 1:]  # L_j - L_{i+1}
+    weights = np.where(gap >= 0.0, decay[None, :] * np.exp(-np.maximum(gap, 0.0) /
+                                                           time_constant), 0.0)
+    chunk_starts = np.exp(-starts[:-1, None] / time_constant) * state + weights @ inputs
+    integral = lengths @ inputs + (time_constant * decay) @ (chunk_starts - inputs)
+    return lag_through(state, inputs, lengths, time_constant), integral / float(starts[-1])
