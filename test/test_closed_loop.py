@@ -44,7 +44,8 @@ REACHED = 0.5e-3  # m, closed-loop target
 # Goals of the seven the closed loop reaches within 0.5 mm in their 6 s and holds to the end:
 # all of them since the bench averages its pressure readings as the valve board does (before,
 # the far goals (139, 24) and (129, 35) mm wandered up to 0.7 mm: docs/models.md "Closed-loop
-# tip control"). Measured: within 0.5 mm after 1.3-3.6 s, idle and beside two burners.
+# tip control"). Measured: within 0.5 mm after 1.3-3.6 s, idle and beside two burners
+# (2026-12-18); 1.8-3.3 s with the gate's rest test (2026-12-25, idle, beside a CI run).
 REACHED_AT_LEAST = 7
 HOLD_GOAL = 2  # the goal held while the tracker falls silent and the outlier comes
 STARTUP_TIMEOUT = 60.0  # s
@@ -282,9 +283,13 @@ def test_port_stack_closes_the_loop_on_a_mismatched_arm(tmp_path):
     (E +15 %, dead load +20 %) driven by the mean chamber pressures of the board's plant, and a
     simulated tracker on it publishing ``tip_measurement`` (demos/closed_loop.py,
     ``run_closed_loop_on_board``). Truth: that true arm's tip. The three nearest demo goals:
-    open loop 5-10 mm off; closed loop within 0.5 mm by the end of each goal's 4 s. The issue's
-    3 s is not asserted here: measured 1.9-3.0 s on the idle machine, at its edge (the link's
-    30 Hz reports add to the loop's lag); it is the known gap, docs/models.md.
+    open loop 5-10 mm off; closed loop within 0.5 mm for good within 3 s of each goal (the
+    issue's row) and at the end of its 4 s. Measured 1.0-1.9 s in nine idle runs since the board
+    and the true arm run in a process of their own (sim/board_process.py); before, sharing this
+    process's interpreter lock with the stack, 1.9-3.0 s, and 8 of 13 runs one evening missed.
+
+    Machine condition: the 2-core machine with the suite alone (the board's process at nice
+    -10, as a chip of its own).
     """
     from softarm_ros.demos.closed_loop import run_closed_loop_on_board
 
@@ -299,6 +304,7 @@ def test_port_stack_closes_the_loop_on_a_mismatched_arm(tmp_path):
     # On a miss, what ik_node did per goal (counters at each window's end) and the machine's
     # load say whether the loop stalled (unmet or saturated corrections, solver restarts) or
     # was starved.
-    assert max(result['closed_loop_errors']) <= REACHED, (
-        result['closed_loop_errors'], result['settle_times'], result['ik_counters']['closed'],
-        f'load average {os.getloadavg()}')
+    why = (result['closed_loop_errors'], result['settle_times'], result['ik_counters']['closed'],
+           f'load average {os.getloadavg()}')
+    assert max(result['closed_loop_errors']) <= REACHED, why
+    assert max(result['settle_times']) <= 3.0, why

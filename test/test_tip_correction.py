@@ -139,42 +139,89 @@ def test_no_goal_no_correction_and_re_solves_at_most_every_50_ms():
     Measured 2 mm short in x at rest: the correction grows toward +x, posted at <= 20 Hz.
 
     An actuator lag of 1 ms: each posted correction is predicted done at once, so no move is
-    pending and the law is the bare integral.
+    pending and the law is the bare integral, once the gate has seen the tip at rest for 80 %
+    of its 0.3 s window (t = 0.25 s, the 16th sample).
     """
     fb = _feedback(time_constant=1e-3)
     assert fb.measure([0.1, 0.0], 0.0, 0.0) is None  # no goal in force: nothing to correct
     fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=-10.0)  # long since: at rest
     targets = [fb.measure([0.098, 0.0], k / 60.0, k / 60.0) for k in range(61)]
     posted = [t for t in targets if t is not None]
-    assert 15 <= len(posted) <= 21
+    assert 12 <= len(posted) <= 16
     assert all(b[0] > a[0] for a, b in zip(posted, posted[1:], strict=False))
-    # Truth: the integral of gain * error, 2/s * 2 mm over 1 s, the first sample opening it.
-    np.testing.assert_allclose(fb.correction, [2.0 * 1.0 * 0.002, 0.0], atol=1e-4)
+    # Truth: the integral of gain * error, 2/s * 2 mm over the 0.75 s after the gate opened.
+    np.testing.assert_allclose(fb.correction, [2.0 * 0.75 * 0.002, 0.0], atol=1e-4)
 
 
 def test_the_move_to_a_new_goal_is_not_integrated_then_the_gate_stays_open():
     """
-    The gate: nothing is integrated until the predicted move still to come is within 2 mm.
+    The gate: no integration until the move is predicted done and the measured tip has stopped.
 
-    Truth: the first-order lag of the predicted model tip (``damping`` 0), 20 mm away with
-    T = 0.2 s, is within 2 mm after T ln 10 = 0.46 s; a correction's own later steps do not
-    close the gate again.
+    Predicted done: the move still to come within 2 mm; stopped: the tip's last 0.3 s within
+    2 mm of their mean. Truth: the first-order lag of the predicted model tip (``damping`` 0),
+    20 mm away with T = 0.2 s, is within 2 mm after T ln 10 = 0.46 s; the measured tip is the
+    same lag, and the time its last 0.3 s of samples come within 2 mm of their mean is computed
+    from that closed form (:func:`_at_rest_from`); a correction's own later steps do not close
+    the gate again.
     """
     fb = _feedback()
     assert fb.measure([0.08, 0.0], 0.0, 0.0) is None  # the arm, seen 20 mm away, no goal yet
     fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=0.0)
-    closed = []
-    for k in range(1, 60):
+    closed, times = [], []
+    for k in range(1, 90):
         t = k / 60.0
         tip = 0.1 - 0.02 * np.exp(-t / 0.2) - 0.002  # the lag, and 2 mm of model error
         fb.measure([tip, 0.0], t, t)
         closed.append(fb.settling)
-    opened = closed.index(False) / 60.0 + 1 / 60.0
-    assert opened == pytest.approx(0.2 * np.log(10.0), abs=2 / 60.0)
+        times.append(t)
+    opened = times[closed.index(False)]
+    tips = 0.1 - 0.02 * np.exp(-np.array(times) / 0.2) - 0.002
+    assert opened == pytest.approx(max(0.2 * np.log(10.0), _at_rest_from(times, tips)),
+                                   abs=1.5 / 60.0)
     assert not any(closed[closed.index(False):])
     # What was integrated is the model error alone (2 mm), not the move: the integrand is
     # g - m - pending = 2 mm while the arm is on its way.
-    assert 0.0 < fb.correction[0] <= 2.0 * 0.002 * (1.0 - opened) + 1e-4
+    assert 0.0 < fb.correction[0] <= 2.0 * 0.002 * (times[-1] - opened) + 1e-4
+
+
+def test_a_swing_the_prediction_calls_arrived_keeps_the_gate_closed():
+    """
+    A big move's swing is not integrated: the prediction says "arrived", the tip still rings.
+
+    Truth: the predicted move is done (the commanded tip is where the arm was seen, so
+    ``pending`` is zero) while the measured tip swings 5 mm at 1 Hz about the goal, decaying
+    with a 0.3 s time constant; the gate opens only once the swing's last 0.3 s are within
+    2 mm of their mean (computed from that closed form), and nothing is integrated before.
+    """
+    fb = _feedback()
+    goal = np.array([0.1, 0.0])
+    fb.measure(goal, 0.0, 0.0)  # seen at the goal: the prediction starts there
+    fb.commanded(goal, goal, goal, wall=0.0)
+    times = np.arange(1, 120) / 60.0
+    swing = 0.005 * np.exp(-times / 0.3) * np.sin(2.0 * np.pi * times)
+    opened = None
+    for t, x in zip(times, swing, strict=True):
+        fb.measure(goal + [x, 0.0], t, t)
+        if fb.settling:
+            assert np.all(fb.correction == 0.0), (t, fb.correction)
+        elif opened is None:
+            opened = t
+    assert opened == pytest.approx(_at_rest_from(times, goal[0] + swing, since=1 / 60.0),
+                                   abs=1.5 / 60.0)
+    assert opened > 0.25  # the prediction alone would have opened at once
+    assert float(np.linalg.norm(fb.correction)) < 1e-3
+
+
+def _at_rest_from(times, xs, since: float = 0.0, window: float = 0.3,
+                  spread: float = 2e-3) -> float:
+    """First time [s] the samples of the last ``window`` s (80 % of it seen) lie in ``spread``."""
+    times, xs = np.asarray(times), np.asarray(xs)
+    for t in times:
+        sel = (times >= t - window) & (times <= t) & (times >= since)
+        if t - times[sel][0] >= 0.8 * window and \
+                np.abs(xs[sel] - xs[sel].mean()).max() <= spread:
+            return float(t)
+    return float('inf')
 
 
 def test_a_new_goal_starts_from_no_correction():

@@ -40,9 +40,10 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
     Mismatched arm (E +15 %, dead load +20 %): open loop misses by 5-30 mm.
 
     Closed loop, every goal ends within 0.5 mm of the true tip, and is within it for good after
-    3 s at most: the issue's row. Seed 0: 0.9-2.6 s; seeds 0-3: 0.9-2.8 s, except seed 1's
-    seventh goal, (129, 35) mm, at 3.16 s (``softarm bench --only tip_loop``). Until the bench
-    averaged its pressure readings as the valve board does, the two far goals took 2.2-4.6 s.
+    3 s at most: the issue's row. Seed 0: 1.9-2.9 s; seeds 0-3: 1.9-2.9 s, all 28 within 3 s
+    (``softarm bench --only tip_loop``; before the gate's rest test, 0.9-2.8 s and once 3.16 s).
+    Until the bench averaged its pressure readings as the valve board does, the two far goals
+    took 2.2-4.6 s.
     """
     goals = _goals()
     profile = _profile(tmp_path, MISMATCH)
@@ -55,20 +56,17 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
 
 
 @pytest.mark.xfail(strict=False, reason='not met (issue 16 open): mean errors over the last '
-                   '0.5 s of 3 s, closed loop 0.13-0.58 mm, open loop 0.07-0.26 mm (worst per '
-                   'goal over seeds 0-3, softarm bench --only tip_loop); the far goals sit where '
-                   "the 30 Hz PWM's ripple moves the tip most (the bench's floor: the test "
-                   "below), and the loop integrates the actuator model's misfit of big moves")
+                   '0.5 s of 3 s, closed loop 0.12-0.32 mm, open loop 0.02-0.16 mm (worst per '
+                   'goal over seeds 0-3, softarm bench --only tip_loop): at the fourth and '
+                   "sixth goals the tracker's noise, integrated at the fine gain, still moves "
+                   'the tip by a few tenths of a millimetre')
 def test_truth_is_the_model_closed_loop_keeps_the_tip_within_0_2_mm(tmp_path):
     """
     Truth = model: the open loop is already right; the closed loop must not spoil it.
 
     Judged on the mean error over the last 0.5 s of a 3 s hold (the tip's wander with the
     tracker's noise is part of what is judged; a single sample would judge the noise). The
-    issue's target; today it fails, for the open loop too at the far goals (the simulated
-    bench's floor: test_without_the_bench_noise_...), and the closed loop adds the tracker's
-    integrated noise (0.10-0.41 mm at 3 s, seed 0; with the first-order actuator model of
-    before 2026-12-18, 0.14-0.66 mm).
+    issue's target; the open loop meets it (the test below), the closed loop does not yet.
     """
     goals = _goals()
     profile = _profile(tmp_path, {'stiffness_scale': 1.0})
@@ -129,18 +127,18 @@ def test_segment_closed_loop_within_half_a_millimetre_in_3_s(tmp_path, stiffness
     assert max(times) <= 3.0, times
 
 
-def test_without_the_bench_noise_the_open_loop_holds_every_goal_within_0_2_mm(tmp_path):
+def test_truth_is_the_model_the_open_loop_holds_every_goal_within_0_2_mm(tmp_path):
     """
-    Truth = model, open loop: the 0.2 mm row's floor is the simulated bench, not the tip loop.
+    Truth = model, open loop: every goal within 0.2 mm (the issue's row), noise and all.
 
-    Truth: the same run with the bench's two noise sources removed -- valve PWM at 120 Hz
-    instead of paper 002's 30 Hz, and noiseless pressure sensors (300 Pa per reading). At the
-    far goals the model's tip moves 4.7-5.4 mm per kPa (largest singular value of the tip
-    Jacobian), and the elastomer's lagged segment pressures spread with a 42 Pa standard
-    deviation about their setpoints at the seventh goal (39 Pa with noiseless sensors: mostly
-    the 30 Hz PWM's ripple): the open loop there is 0.16-0.26 mm off on average at the sixth
-    goal with the model exact (seeds 0-3; printed for seed 0). Without the two sources every
-    goal is within 0.2 mm, and within 0.5 mm for good in 1 s.
+    Judged as the closed loop above. The bench reports the tip of the period's mean lagged
+    pressures: at the far goals the model's tip moves 4.7-5.4 mm per kPa (largest singular value
+    of the tip Jacobian), and the valves' 30 Hz PWM makes the tip ripple about that mean by up
+    to +-0.43 mm (seventh goal; +-0.07 mm at the first). Reported at the period's end, always
+    the same PWM phase, the tip was 0.16-0.26 mm off on average at the sixth goal (seeds 0-3);
+    its mean position is 0.01-0.06 mm off. Truth also: the same run with the bench's two noise
+    sources removed (valve PWM at 120 Hz instead of paper 002's 30 Hz, noiseless pressure
+    sensors), every goal within 0.2 mm and within 0.5 mm for good in 1 s.
     """
     goals = _goals()
     profile = _profile(tmp_path, {'stiffness_scale': 1.0})
@@ -153,6 +151,7 @@ def test_without_the_bench_noise_the_open_loop_holds_every_goal_within_0_2_mm(tm
     print(f'\nopen loop, truth = model, mean error over the last 0.5 s of 3 s: profile bench '
           f'{np.round(np.array(bench) * 1e3, 3)} mm, quiet bench '
           f'{np.round(np.array(quiet) * 1e3, 3)} mm, within 0.5 mm after {np.round(times, 2)} s')
+    assert max(bench) <= 0.2e-3, bench
     assert max(quiet) <= 0.2e-3, quiet
     assert max(times) <= 1.0, times
 
@@ -214,8 +213,8 @@ def test_extensor_arm_closed_loop_within_half_a_millimetre(tmp_path, stiffness):
 
     Truth: the true arm's tip (the model at the chamber pressures / stiffness_scale, on the
     simulated chambers). Truth = model: open and closed loop within 0.5 mm (the issue's row;
-    0.09-0.24 and 0.12-0.25 mm); stiffer: the open loop falls short by 11-19 mm, the closed
-    loop is within 0.5 mm for good after 1.8-2.8 s (the segment's row, 3 s).
+    0.04-0.15 and 0.09-0.24 mm); stiffer: the open loop falls short by 11-19 mm, the closed
+    loop is within 0.5 mm for good after 2.1-2.8 s (the segment's row, 3 s).
     """
     goals = _extensor_goals()
     profile = write_profile_with_truth(load_profile('extensor_arm'), tmp_path / 'extensor.yaml',

@@ -26,8 +26,11 @@ model gets right up to a gain ``s`` (true move = ``s`` x model move) the error d
 ``exp(-s * gain * t)`` once the arm has arrived.
 
 * **Settling gate**: after a new goal, nothing is integrated until ``|pending|`` has come
-  within ``settle_distance``: the lag model is right for small moves, not for a flow-limited
-  fill. The gate then stays open for the goal: the correction's own steps are small.
+  within ``settle_distance`` *and* the measured tip is at rest (the last ``rest_window`` s of
+  measurements within ``rest_spread`` of their mean): the lag model is right for small moves,
+  not for a flow-limited fill, and its prediction can say "arrived" while a big move still
+  swings -- integrated, that swing became a correction of 5-7 mm with the model exact. The gate
+  then stays open for the goal: the correction's own steps are small.
 * **Anti-windup**: when the caller reports that the last corrected target could not be met
   (``saturated=True``: the IK hit the pressure limits or refused the target), ``c`` is only
   allowed to shrink (conditional integration), and ``|c|`` is always bounded by
@@ -43,6 +46,7 @@ model gets right up to a gain ``s`` (true move = ``s`` x model move) the error d
 from __future__ import annotations
 
 import cmath
+from collections import deque
 from dataclasses import dataclass
 import math
 
@@ -187,8 +191,9 @@ class CorrectedGoal:
     compared with the prediction ``delay`` [s] before it arrived (the tracker's latency).
     Measured pressures were tried and rejected: through the
     Jacobian, their noise and PWM ripple amount to 0.3--1 mm of tip, with a bias, on the demo
-    arm (docs/models.md "Closed-loop tip control"). ``settle_distance`` [m]: the gate. Times
-    ``wall`` are the receiver's clock [s].
+    arm (docs/models.md "Closed-loop tip control"). ``settle_distance`` [m], ``rest_window``
+    [s] and ``rest_spread`` [m]: the gate (module doc). Times ``wall`` are the receiver's clock
+    [s].
     """
 
     SETTLE_DISTANCE = 2e-3  # m, the gate's default
@@ -198,15 +203,22 @@ class CorrectedGoal:
     # lockstep: 22 % overshoot at 0.5 s, rms misfit 0.03 of the step; test_tip_loop.py).
     TIME_CONSTANT = 0.15  # s
     DAMPING = 0.43
+    # The gate's rest test: the measurements of the last REST_WINDOW s all within REST_SPREAD
+    # of their mean (the tracker's 0.3 mm noise spreads 12-18 samples by ~1 mm; a 1 Hz swing
+    # of 5 mm amplitude by 2 mm or more over 0.3 s, even at its turning point).
+    REST_WINDOW = 0.3  # s
+    REST_SPREAD = 2e-3  # m
 
     def __init__(self, dimensions: int, params: TipCorrectionParams | None = None,
                  resolve_step: float = 1e-4, resolve_period: float = 0.05,
                  timeout: float = 0.5, settle_distance: float = SETTLE_DISTANCE,
                  delay: float = DELAY, time_constant: float = TIME_CONSTANT,
-                 damping: float = DAMPING) -> None:
+                 damping: float = DAMPING, rest_window: float = REST_WINDOW,
+                 rest_spread: float = REST_SPREAD) -> None:
         for name, value in (('resolve_step', resolve_step), ('timeout', timeout),
                             ('settle_distance', settle_distance),
-                            ('time_constant', time_constant)):
+                            ('time_constant', time_constant), ('rest_window', rest_window),
+                            ('rest_spread', rest_spread)):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
         for name, value in (('resolve_period', resolve_period), ('delay', delay)):
@@ -237,6 +249,9 @@ class CorrectedGoal:
         self._predicted_wall: float | None = None  # receiver time [s] of _predicted
         self._seen: np.ndarray | None = None  # the tip measured before the first goal [m]
         self._solved: np.ndarray | None = None  # model tip [m] of the last published setpoint
+        self.rest_window = float(rest_window)
+        self.rest_spread = float(rest_spread)
+        self._recent: deque = deque()  # (stamp [s], point [m]) over the last rest_window
 
     @property
     def correction(self) -> np.ndarray:
@@ -321,8 +336,11 @@ class CorrectedGoal:
         self.pending = self._commanded - self._predicted_at(float(wall) - self.delay)
         # Latched open: once the move of a new goal is within settle_distance, the correction's
         # own steps are left to the predictor (gating them too would cap its rate).
-        self.settling = self.settling and \
-            float(np.linalg.norm(self.pending)) > self.settle_distance
+        self._recent.append((float(stamp), self.corrector._vector(point, 'measured')))
+        while self._recent and self._recent[0][0] < float(stamp) - self.rest_window:
+            self._recent.popleft()
+        self.settling = self.settling and (
+            float(np.linalg.norm(self.pending)) > self.settle_distance or not self._at_rest())
         if not self.corrector.update(self.goal, point, stamp, saturated=self.saturated,
                                      pending=self.pending, integrate=not self.settling):
             return None
@@ -339,6 +357,14 @@ class CorrectedGoal:
         # predicted from now, so the solve's own time is not integrated as more error.
         self._commanded = target.copy()
         return target
+
+    def _at_rest(self) -> bool:
+        """Return True when the last ``rest_window`` s of measurements lie in ``rest_spread``."""
+        if not self._recent or self._recent[-1][0] - self._recent[0][0] < 0.8 * self.rest_window:
+            return False
+        points = np.array([p for _, p in self._recent])
+        return float(np.linalg.norm(points - points.mean(axis=0), axis=1).max()) <= \
+            self.rest_spread
 
     def stale(self, wall: float) -> bool:
         """Return True when no measurement came within ``timeout`` of ``wall`` [s]."""

@@ -139,6 +139,11 @@ class IkNode(SoftarmNode):
             Param('settle_distance', CorrectedGoal.SETTLE_DISTANCE, 'after a new goal, nothing '
                   'is integrated until the model says the tip has less than this move still '
                   'to make [m]', 1e-4, 0.05, read_only=True),
+            Param('rest_window', CorrectedGoal.REST_WINDOW, 'after a new goal, nothing is '
+                  'integrated until the tip_measurement of this long lie within rest_spread '
+                  '(the tip has stopped) [s]', 0.05, 2.0, read_only=True),
+            Param('rest_spread', CorrectedGoal.REST_SPREAD, 'largest distance of those '
+                  'measurements from their mean at rest [m]', 1e-4, 0.05, read_only=True),
             Param('tracker_latency', CorrectedGoal.DELAY, 'age of a tip measurement when it '
                   'arrives [s]', 0.0, 1.0, read_only=True),
             Param('actuator_time_constant', CorrectedGoal.TIME_CONSTANT, 'time scale of the '
@@ -179,7 +184,8 @@ class IkNode(SoftarmNode):
             settle_distance=self.params['settle_distance'],
             delay=self.params['tracker_latency'],
             time_constant=self.params['actuator_time_constant'],
-            damping=self.params['actuator_damping'])
+            damping=self.params['actuator_damping'],
+            rest_window=self.params['rest_window'], rest_spread=self.params['rest_spread'])
         self._feedback_lock = threading.Lock()
         self._tracking = 'no tip_measurement yet'  # closed-loop state on /diagnostics
         self.create_subscription(PointStamped, 'tip_measurement', self.on_tip_measurement,

@@ -44,6 +44,8 @@ class TipLoopSettings:
     fine_band: float = TipCorrectionParams.fine_band
     max_correction: float = 0.06
     settle_distance: float = CorrectedGoal.SETTLE_DISTANCE
+    rest_window: float = CorrectedGoal.REST_WINDOW
+    rest_spread: float = CorrectedGoal.REST_SPREAD
     tracker_latency: float = CorrectedGoal.DELAY
     actuator_time_constant: float = CorrectedGoal.TIME_CONSTANT
     actuator_damping: float = CorrectedGoal.DAMPING
@@ -104,7 +106,8 @@ def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
         stale_after=settings.measurement_timeout, outlier_distance=settings.outlier_distance),
         timeout=settings.measurement_timeout, settle_distance=settings.settle_distance,
         delay=settings.tracker_latency, time_constant=settings.actuator_time_constant,
-        damping=settings.actuator_damping)
+        damping=settings.actuator_damping, rest_window=settings.rest_window,
+        rest_spread=settings.rest_spread)
     tracker = SimulatedTracker(truth_params(profile) or truth_params({'truth': {}}), seed=seed)
     setpoint = np.zeros(n_chambers)
     duty = np.zeros(n_chambers)
