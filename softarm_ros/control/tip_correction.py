@@ -334,11 +334,12 @@ class CorrectedGoal:
         # The model's tip when the measurement was captured, through the actuator lag.
         self._advance(float(wall))
         self.pending = self._commanded - self._predicted_at(float(wall) - self.delay)
-        # Latched open: once the move of a new goal is within settle_distance, the correction's
-        # own steps are left to the predictor (gating them too would cap its rate).
         self._recent.append((float(stamp), self.corrector._vector(point, 'measured')))
         while self._recent and self._recent[0][0] < float(stamp) - self.rest_window:
             self._recent.popleft()
+        # Latched open: once the move of a new goal is within settle_distance and the tip is at
+        # rest, the correction's own steps are left to the predictor (gating them too would cap
+        # its rate).
         self.settling = self.settling and (
             float(np.linalg.norm(self.pending)) > self.settle_distance or not self._at_rest())
         if not self.corrector.update(self.goal, point, stamp, saturated=self.saturated,
@@ -360,6 +361,8 @@ class CorrectedGoal:
 
     def _at_rest(self) -> bool:
         """Return True when the last ``rest_window`` s of measurements lie in ``rest_spread``."""
+        # 80 % of the window seen: a tracker that drops a few samples still counts, one that has
+        # only just started does not.
         if not self._recent or self._recent[-1][0] - self._recent[0][0] < 0.8 * self.rest_window:
             return False
         points = np.array([p for _, p in self._recent])

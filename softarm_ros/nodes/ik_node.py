@@ -140,8 +140,8 @@ class IkNode(SoftarmNode):
                   'is integrated until the model says the tip has less than this move still '
                   'to make [m]', 1e-4, 0.05, read_only=True),
             Param('rest_window', CorrectedGoal.REST_WINDOW, 'after a new goal, nothing is '
-                  'integrated until the tip_measurement of this long lie within rest_spread '
-                  '(the tip has stopped) [s]', 0.05, 2.0, read_only=True),
+                  'integrated until the tip_measurements of this last stretch lie within '
+                  'rest_spread (the tip has stopped) [s]', 0.05, 2.0, read_only=True),
             Param('rest_spread', CorrectedGoal.REST_SPREAD, 'largest distance of those '
                   'measurements from their mean at rest [m]', 1e-4, 0.05, read_only=True),
             Param('tracker_latency', CorrectedGoal.DELAY, 'age of a tip measurement when it '
