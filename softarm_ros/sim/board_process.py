@@ -141,7 +141,8 @@ class BoardProcess:
         self.applied: list[tuple[float, tuple]] = []
         self._tips: list[tuple[float, float, float, float]] = []
         self._lock = threading.Lock()
-        self._ready = threading.Event()
+        self._ready = threading.Event()  # set when the child is ready, or has gone
+        self._started = False  # the child said it is ready
         self._process = None
         self._conn = None
         self._reader = None
@@ -158,10 +159,14 @@ class BoardProcess:
         self._reader = threading.Thread(target=self._read, name='board-process-reader',
                                         daemon=True)
         self._reader.start()
-        if not self._ready.wait(READY_TIMEOUT):
+        self._ready.wait(READY_TIMEOUT)
+        if not self._started:
+            process = self._process
             self.stop()
+            code = process.exitcode if process is not None else None
             raise RuntimeError(f'the simulated board did not start on {self.link} within '
-                               f'{READY_TIMEOUT:g} s: {self.error or "no reason given"}')
+                               f'{READY_TIMEOUT:g} s (its process exited with {code}; its '
+                               'traceback, if any, is on stderr)')
         return self
 
     def _read(self) -> None:
@@ -178,11 +183,12 @@ class BoardProcess:
             elif kind == 'event':
                 self.events.append(data)
             elif kind == 'ready':
+                self._started = True
                 self._ready.set()
             elif kind == 'stopped':
                 self.error = data['error']
                 self.rx_errors, self.applied = data['rx_errors'], data['applied']
-        self._ready.set()
+        self._ready.set()  # the child has gone: start() must not wait for it any longer
 
     def tips(self) -> list[tuple[float, float, float, float]]:
         """Return the true tip so far, ``(time [s, monotonic], x [m], y [m], angle [rad])``."""
