@@ -147,6 +147,27 @@ def tip_goal_setup(profile: Mapping[str, Any], wanted: str | None = None) -> Tip
                         model_workspace(model, max_pressure))
 
 
+def true_arm(profile: Mapping[str, Any]) -> tuple[Any, tuple, tuple]:
+    """
+    Return the planar arm simulated as the truth: ``(arm, dead load [N], base offset [m])``.
+
+    The profile's ``truth`` section (``sim/truth.py``) makes it differ from the model (stiffness,
+    load, base); without one it is the model. ``sim.tip_force``, when given, is the true dead
+    load itself. The simulated bench (:func:`build_bench`) and the simulated board's arm
+    (``sim/board_process.py``) are both this arm.
+    """
+    from softarm_ros.models.discretized import PlanarArm
+    from softarm_ros.sim.truth import true_arm_section, truth_params
+
+    truth = truth_params(profile)
+    load = arm_operating_point(profile)[0]
+    if truth is not None:
+        load = tuple(truth.load_scale * f for f in load)
+    arm = PlanarArm.from_dict(true_arm_section(section(profile, 'arm'), truth))
+    offset = tuple(truth.base_offset) if truth is not None else (0.0, 0.0)
+    return arm, sim_params(profile).tip_force or load, offset
+
+
 def build_bench(profile: Mapping[str, Any], seed: int = 0):
     """
     Return the simulated bench for ``profile``.
@@ -156,25 +177,17 @@ def build_bench(profile: Mapping[str, Any], seed: int = 0):
     sim = sim_params(profile)
     pneumatics = pneumatic_params(profile)
     if 'arm' in profile:
-        from softarm_ros.models.discretized import PlanarArm
         from softarm_ros.sim.arm import ArmBench
-        from softarm_ros.sim.truth import true_arm_section, truth_params
 
-        # The robot simulated is the truth (section ``truth``), the model only where it says
-        # nothing; sim.tip_force, when given, is the true dead load itself.
-        truth = truth_params(profile)
-        load = arm_operating_point(profile)[0]
-        if truth is not None:
-            load = tuple(truth.load_scale * f for f in load)
+        arm, load, offset = true_arm(profile)
         pressure = board_pressure_sensor_params(pneumatics.supply_pressure, sim.pressure_noise)
         return ArmBench(
-            PlanarArm.from_dict(true_arm_section(section(profile, 'arm'), truth)), pneumatics,
-            tip_force=sim.tip_force or load,
+            arm, pneumatics, tip_force=load,
             mechanical_time_constant=sim.mechanical_time_constant,
             pressure_sensor=pressure,
             angle_sensor=SensorParams(noise_std=sim.angle_noise),
             oversample=sim.oversample, conductance_spread=sim.conductance_spread, seed=seed,
-            base_offset=truth.base_offset if truth is not None else (0.0, 0.0))
+            base_offset=offset)
     if 'joint' in profile:
         return JointBench(profile, seed=seed,
                           pressure_noise=sim.pressure_noise)

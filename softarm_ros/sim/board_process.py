@@ -39,22 +39,17 @@ def true_arm_mechanics(profile: Mapping[str, Any]):
     """
     Return ``(mechanics, base_offset)``: the true planar arm of ``profile`` and its base offset.
 
-    The profile's ``truth`` section (:func:`~softarm_ros.sim.truth.truth_params`) makes the arm
-    stiffer or its load heavier; without one the true arm is the model. ``mechanics`` is an
-    :class:`~softarm_ros.sim.arm.ArmMechanics` (dead load [N], first-order lag of the bench);
-    ``base_offset`` (2,) [m] is added to its tip.
+    The arm the simulated bench simulates (:func:`~softarm_ros.sim.bench.true_arm`: the
+    profile's ``truth`` section applied; without one the model), as an
+    :class:`~softarm_ros.sim.arm.ArmMechanics` (its dead load [N], the bench's first-order lag
+    ``sim.mechanical_time_constant``); ``base_offset`` (2,) [m] is added to its tip.
     """
-    from softarm_ros.models.discretized import PlanarArm
-    from softarm_ros.profile import section
     from softarm_ros.sim.arm import ArmMechanics
-    from softarm_ros.sim.bench import arm_operating_point, build_bench
-    from softarm_ros.sim.truth import true_arm_section, truth_params
+    from softarm_ros.sim.bench import sim_params, true_arm
 
-    truth = truth_params(profile) or truth_params({'truth': {}})
-    load = tuple(truth.load_scale * f for f in arm_operating_point(profile)[0])
-    arm = PlanarArm.from_dict(true_arm_section(section(profile, 'arm'), truth))
-    mechanics = ArmMechanics(arm, load, build_bench(profile).time_constant)
-    return mechanics, np.asarray(truth.base_offset, dtype=float)[:2]
+    arm, load, offset = true_arm(profile)
+    mechanics = ArmMechanics(arm, load, sim_params(profile).mechanical_time_constant)
+    return mechanics, np.asarray(offset, dtype=float)[:2]
 
 
 def _serve(conn, profile: dict, link: str, seed: int, truth_period: float | None) -> None:
