@@ -20,6 +20,7 @@ import sys
 from bag_runs import arm_goals, arm_recording, record_arm
 import numpy as np
 import pytest
+from softarm_ros.recording.bag import BagReader
 import yaml
 
 pytestmark = pytest.mark.ros
@@ -109,6 +110,9 @@ def check_recording(recording):
     assert {t: (ty, len(ts)) for t, (ty, ts) in by_mcap.items()} == by_metadata
     assert {t: (ty, len(ts)) for t, (ty, ts) in by_rosbags.items()} == by_metadata
     assert sum(c for _, c in by_metadata.values()) == info['message_count']
+    # the bag's start (which "s since the start" counts from) is its first message, any topic
+    first = min(min(stamps) for _, stamps in by_mcap.values() if stamps)
+    assert BagReader(bag).start_ns == first == info['starting_time']['nanoseconds_since_epoch']
     for topic, (_, stamps) in by_mcap.items():
         assert all(b >= a for a, b in zip(stamps[:-1], stamps[1:], strict=True)), topic
         assert stamps == sorted(by_rosbags[topic][1]), topic

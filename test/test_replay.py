@@ -114,6 +114,7 @@ def test_check_reproduces_the_short_recording_and_reports_a_corrupted_pressure(t
     assert status == 2 and not report['ok']
     shape = [m for m in report['mismatches'] if m['kind'] == 'shape']
     assert shape, report['mismatches']
+    # s since the bag's first message, of any topic (the first may be /rosout, /clock, ...)
     reading_time = [m.time for m in BagReader(bad).messages(['/softarm/pressure'])][victim] - \
         next(BagReader(bad).messages()).time
     for m in shape:  # every mismatch names the corrupted reading among its candidates

@@ -250,6 +250,21 @@ class BagReader:
         return {ch.topic: summary.schemas[ch.schema_id].name
                 for ch in summary.channels.values()}
 
+    @property
+    def start_ns(self) -> int:
+        """
+        Log time [ns since the Unix epoch] of the bag's first message, of any topic.
+
+        From the file's summary statistics (the rosbag2 ``starting_time``); times "since the
+        bag's start" count from it, whichever topics a reader then picks.
+        """
+        with open(self.mcap_path, 'rb') as stream:
+            summary = self._reader(stream).get_summary()
+        if summary is None or summary.statistics is None:
+            raise ValueError(f'{self.mcap_path}: no summary statistics (the recording was not '
+                             'closed)')
+        return int(summary.statistics.message_start_time)
+
     def softarm_metadata(self) -> dict[str, str]:
         """Return the ``softarm_ros`` metadata record (package version, profile, parameters)."""
         with open(self.mcap_path, 'rb') as stream:

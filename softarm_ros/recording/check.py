@@ -150,7 +150,7 @@ def check_bag(path, config: str | None = None, tolerance: float = TOLERANCE,
                           measurement_topic, diagnostics_topic if ik is not None else None) if t]
     recent: deque = deque()
     pending: deque = deque()  # tips waiting for the readings recorded just after them
-    start = None
+    start = reader.start_ns  # times count from the bag's first message, whatever its topic
     n_pressure = 0
 
     def settle(now: float) -> None:
@@ -163,8 +163,6 @@ def check_bag(path, config: str | None = None, tolerance: float = TOLERANCE,
                        tolerance)
 
     for message in reader.messages(topics=wanted, decode=True):
-        if start is None:
-            start = message.log_time
         t = (message.log_time - start) * 1e-9
         msg = message.decoded
         settle(t)
