@@ -269,9 +269,14 @@ def test_link_dies_then_comes_back(rig):
     np.testing.assert_allclose(sim.duties, PATTERNS[0], atol=1e-4)
 
 
+@pytest.mark.parametrize('rig', [[Parameter('link_process', value=False)]], indirect=True,
+                         ids=['io_thread'])
 def test_an_exception_in_the_io_thread_is_error_vent_and_reconnect(rig, monkeypatch):
     """
     A method the serial I/O thread calls raises once while the valves are open.
+
+    The transport in this process (``link_process`` false), so the test can make it raise; in a
+    link process the same supervisor runs and its state and counters come over the pipe.
 
     ERROR on /diagnostics within 0.5 s, the board gets VENT, the link is back within 1 s and
     control resumes. Bounds assume the 2-core machine under the suite's own load (idle: ERROR in ~5
@@ -360,14 +365,17 @@ def test_incompatible_protocol_is_refused(tmp_path):
         sim.stop()
 
 
-@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGINT, signal.SIGTERM],
-                         ids=['SIGKILL', 'SIGINT', 'SIGTERM'])
-def test_host_dies_board_vents(ros, tmp_path, sig):
+@pytest.mark.parametrize('sig, group', [(signal.SIGKILL, True), (signal.SIGKILL, False),
+                                        (signal.SIGINT, False), (signal.SIGTERM, False)],
+                         ids=['SIGKILL-all', 'SIGKILL', 'SIGINT', 'SIGTERM'])
+def test_host_dies_board_vents(ros, tmp_path, sig, group):
     """
-    SIGKILL of a bridge process.
+    A bridge process dies or is stopped while the valves are open.
 
-    Nothing vents on the host side, the board's watchdog must within 250 ms. SIGINT, SIGTERM: the
-    bridge shuts down cleanly and vents on its way out.
+    SIGKILL of the bridge and its link process (the process group): nothing vents on the host
+    side, the board's watchdog must within 250 ms. SIGKILL of the bridge alone: its link process
+    sees its pipe close and vents the board. SIGINT, SIGTERM: the bridge shuts down cleanly and
+    vents on its way out.
     """
     link = str(tmp_path / 'tty')
     sim = SimArduino(link=link, seed=4).start()
@@ -375,7 +383,7 @@ def test_host_dies_board_vents(ros, tmp_path, sig):
     proc = subprocess.Popen(
         [os.path.join(os.path.dirname(sys.executable), 'serial_bridge_node'), '--ros-args',
          '-r', f'__ns:={namespace}', '-p', f'port:={link}'],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     probe = Probe(namespace)
     executor = SingleThreadedExecutor()
     executor.add_node(probe.node)
@@ -388,7 +396,10 @@ def test_host_dies_board_vents(ros, tmp_path, sig):
         probe.stop_stream()
         time.sleep(0.1)
         t_signal = time.monotonic()
-        proc.send_signal(sig)
+        if group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
         assert proc.wait(10) is not None
         assert wait_until(lambda: not sim.duties.any(), 2.0)
         # what the board saw around the signal, for a failure's message: (s after it, event)
@@ -397,18 +408,22 @@ def test_host_dies_board_vents(ros, tmp_path, sig):
                 for e in list(sim.events) if e['mono'] >= t_signal - 0.5]
         vent = [e for e in sim.events if e['event'] == 'vent' and e['mono'] >= t_signal][0]
         assert vent['mono'] - t_signal <= VENT_BOUND, seen
-        if sig == signal.SIGKILL:
+        if group:
             assert vent['reason'] == 'watchdog', seen
             assert vent['since_last_frame'] <= VENT_BOUND, seen
             print(f'\nhost killed: board vented {vent["since_last_frame"] * 1e3:.1f} ms after '
                   f'the last frame, {(vent["mono"] - t_signal) * 1e3:.1f} ms after SIGKILL')
-        else:
-            assert vent['reason'] == 'host', seen  # the bridge's own Vent on shutdown
+        else:  # the bridge's own Vent on shutdown, or its link process's when it was killed
+            assert vent['reason'] == 'host', seen
     finally:
         probe.stop_stream()
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the link process, if it outlived the bridge
+        except ProcessLookupError:
+            pass
         executor.shutdown(timeout_sec=2.0)
         probe.node.destroy_node()
         sim.stop()

@@ -64,6 +64,7 @@ class LinkStats:
     reconnects: int = 0
     write_failures: int = 0
     io_exceptions: int = 0  # exceptions the I/O thread's supervisor caught (then reconnected)
+    events_dropped: int = 0  # link process only: events the ROS side did not take in time
     rtt: deque = field(default_factory=lambda: deque(maxlen=1000))  # s
 
 

@@ -45,6 +45,7 @@ from rclpy.lifecycle import State, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from softarm_ros.hardware import protocol as p
 from softarm_ros.hardware.board import HardwareParams
+from softarm_ros.hardware.link_process import LinkProcess
 from softarm_ros.hardware.pacing import ReportPacer
 from softarm_ros.hardware.plausibility import (
     DEFAULT_MAX_ENCODER_ANGLE,
@@ -62,6 +63,7 @@ from std_srvs.srv import Trigger
 
 NODE_NAME = 'serial_bridge'
 HOUSEKEEPING_PERIOD = 0.01  # s: executor liveness, silence and diagnostics checks
+LEASE_RENEWAL = 0.02  # s between lease renewals sent to the link process
 RTT_WINDOW = 200  # round trips in the diagnostics' median / p99
 PERIOD_MEAN_FIRMWARE = (1, 1, 0)  # first firmware whose reports are PWM-period means
 
@@ -77,7 +79,7 @@ class SerialBridgeNode(SoftarmLifecycleNode):
         self.params = self.declare(self._parameter_list(self.profile.section(HardwareParams)))
         self._check_limits()
         self._diag_lock = threading.Lock()  # diagnostics go out from two threads
-        self._transport: SerialTransport | None = None
+        self._transport: SerialTransport | LinkProcess | None = None
         self._active = False
         self._hello: p.Hello | None = None
         self._config_sent: p.Config | None = None
@@ -99,6 +101,7 @@ class SerialBridgeNode(SoftarmLifecycleNode):
         # watchdog; but only while the executor has run this node's housekeeping within
         # executor_lease, so a stuck executor still lets the board vent.
         self._executor_alive: float | None = None  # last housekeeping tick; None: not yet
+        self._lease_sent = 0.0  # last renewal sent to the link process
         self._last_diag = 0.0
         self._last_level = None
         self._diag_dirty = True
@@ -155,6 +158,10 @@ class SerialBridgeNode(SoftarmLifecycleNode):
                   'joint_states names, one per encoder', check=_names),
             board('encoder_counts_per_revolution'),
             Param('autostart', True, 'configure and activate at startup', read_only=True),
+            Param('link_process', True, 'run the serial link and its heartbeats in a child '
+                  'process without ROS, so a publish held with the interpreter lock cannot '
+                  "starve the board's watchdog (false: an I/O thread in this process)",
+                  read_only=True),
         ]
 
     def _check_limits(self) -> None:
@@ -179,11 +186,17 @@ class SerialBridgeNode(SoftarmLifecycleNode):
         self._pressure_pub = self.create_lifecycle_publisher(Float64MultiArray, 'pressure',
                                                              STATE_QOS)
         self._joint_pub = self.create_lifecycle_publisher(JointState, 'joint_states', STATE_QOS)
-        transport = SerialTransport(
-            self.get_parameter('port').value, baud=self.get_parameter('baud').value,
-            serial_number=self.get_parameter('serial_number').value,
-            on_message=self._on_board_message, on_state=self._on_link_state,
-            on_tick=self._on_io_tick)
+        link = {'port': self.get_parameter('port').value,
+                'baud': self.get_parameter('baud').value,
+                'serial_number': self.get_parameter('serial_number').value,
+                'on_message': self._on_board_message, 'on_state': self._on_link_state,
+                'on_tick': self._on_io_tick}
+        if self.get_parameter('link_process').value:
+            transport = LinkProcess(**link,
+                                    heartbeat_period=self.get_parameter('heartbeat_period').value,
+                                    executor_lease=self.get_parameter('executor_lease').value)
+        else:
+            transport = SerialTransport(**link)
         self._transport = transport.start()
         timeout = self.get_parameter('connect_timeout').value
         self.startup_error = ''
@@ -408,12 +421,15 @@ class SerialBridgeNode(SoftarmLifecycleNode):
         Send a heartbeat from the I/O thread when one is due.
 
         I/O thread: a heartbeat when nothing went out for ``heartbeat_period`` and the executor is
-        alive (or has not spun yet: start-up); return when the next is due.
+        alive (or has not spun yet: start-up); return when the next is due. A link process sends
+        its own (:mod:`softarm_ros.hardware.link_process`): nothing to do here.
         """
+        transport = self._transport
+        if isinstance(transport, LinkProcess):
+            return math.inf
         period = self.get_parameter('heartbeat_period').value
         alive = self._executor_alive
         lease_ok = alive is None or t - alive <= self.get_parameter('executor_lease').value
-        transport = self._transport
         if t - self._last_tx >= period and lease_ok and transport is not None:
             if transport.send(p.Heartbeat()):
                 self._last_tx = t
@@ -456,6 +472,11 @@ class SerialBridgeNode(SoftarmLifecycleNode):
     def _housekeeping(self) -> None:
         now = time.monotonic()
         self._executor_alive = now  # renews the I/O thread's heartbeat lease
+        transport = self._transport
+        if isinstance(transport, LinkProcess) and now - self._lease_sent >= LEASE_RENEWAL:
+            self._lease_sent = now  # ... or the link process's
+            transport.renew_lease(now, self.get_parameter('heartbeat_period').value,
+                                  self.get_parameter('executor_lease').value)
         level, _ = self._link_level(now)
         if (level != self._last_level or self._diag_dirty
                 or now - self._last_diag >= self.get_parameter('diagnostic_period').value):
@@ -538,6 +559,7 @@ class SerialBridgeNode(SoftarmLifecycleNode):
                 'seq_gaps': stats.seq_gaps, 'board_rx_errors': stats.board_rx_errors,
                 'board_rx_gaps': stats.board_rx_gaps, 'reconnects': stats.reconnects,
                 'write_failures': stats.write_failures, 'io_exceptions': stats.io_exceptions,
+                'link_events_dropped': stats.events_dropped,
                 'implausible_reports': monitor.implausible if monitor else 0}
 
     def _publish_diagnostics(self, level: bytes, message: str, now: float) -> None:
