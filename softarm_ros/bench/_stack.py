@@ -117,8 +117,28 @@ def interrupt(proc: subprocess.Popen, timeout: float = 30.0) -> tuple[int, str, 
     return proc.returncode, out or '', err or ''
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time [s] of a process so far (``/proc/PID/stat``)."""
+def _stat(pid: int) -> list[str]:
+    """Return the fields of ``/proc/PID/stat`` after the command name (field 3 on)."""
     with open(f'/proc/{pid}/stat', encoding='ascii') as stat:
-        fields = stat.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS  # utime + stime
+        return stat.read().rsplit(')', 1)[1].split()
+
+
+def cpu_seconds(pid: int, children: bool = False) -> float:
+    """
+    User + system CPU time [s] of a process so far (``/proc/PID/stat``).
+
+    ``children``: add its live child processes' (the serial link process, the IK solver).
+    """
+    fields = _stat(pid)
+    total = (int(fields[11]) + int(fields[12])) / CLOCK_TICKS  # utime + stime
+    if children:
+        for entry in os.listdir('/proc'):
+            if not entry.isdigit() or int(entry) == pid:
+                continue
+            try:
+                child = _stat(int(entry))
+            except OSError:
+                continue  # ended meanwhile
+            if int(child[1]) == pid:  # ppid
+                total += cpu_seconds(int(entry), children=True)
+    return total

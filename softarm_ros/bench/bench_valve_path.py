@@ -15,9 +15,9 @@ while each one lives, against windows of the same length with nobody joining (ba
 run). A participant's discovery can hold a publish of the stack for ~0.35 s
 (docs/architecture.md, "A new participant").
 
-CPU at rest: the stack's processor time over a window with no goal (``/proc/PID/stat``,
-percent of one core), for ``--port`` on the simulated Arduino (the board process measured
-apart) and for ``--sim``.
+CPU at rest: the stack's processor time, its child processes' included (the serial link, the
+IK solver), over a window with no goal (``/proc/PID/stat``, percent of one core), for
+``--port`` on the simulated Arduino (the board process measured apart) and for ``--sim``.
 """
 
 from __future__ import annotations
@@ -148,11 +148,13 @@ def _cpu(quick: bool) -> list[dict]:
                 probe.wait_for('valve_command', 60)
                 time.sleep(1.0)
                 pids = {'stack': stack.pid, **({'board': board.pid} if board else {})}
-                before = {k: cpu_seconds(pid) for k, pid in pids.items()}
+                # the stack with its child processes (serial link, IK solver)
+                before = {k: cpu_seconds(pid, children=True) for k, pid in pids.items()}
                 start = time.monotonic()
                 time.sleep(duration)
                 elapsed = time.monotonic() - start
-                used = {k: cpu_seconds(pid) - before[k] for k, pid in pids.items()}
+                used = {k: cpu_seconds(pid, children=True) - before[k]
+                        for k, pid in pids.items()}
             finally:
                 stop(stack)
                 if board is not None:
