@@ -122,6 +122,33 @@ class RosHarness:
         rclpy.try_shutdown(context=self.context)
 
 
+class Spinner:
+    """
+    An executor spun on a thread of its own until :meth:`stop`, then shut down.
+
+    ``spin_once`` in a loop until an event, the thread joined, and only then
+    ``executor.shutdown``: shutting an executor down while a thread is inside ``spin()`` let
+    Jazzy destroy the guard condition under it (``'NoneType' object has no attribute
+    'trigger'``, an unhandled exception in the thread).
+    """
+
+    def __init__(self, executor) -> None:
+        self.executor = executor
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop spinning, wait for the thread, shut the executor down. Safe to call twice."""
+        self._stop.set()
+        self._thread.join(timeout)
+        self.executor.shutdown(timeout_sec=timeout)
+
+
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str = 'condition',
                poll: float = 0.01) -> None:
     """Poll ``predicate`` until true; fail the test with ``what`` after ``timeout`` wall s."""

@@ -210,11 +210,11 @@ def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
     """
     rclpy = pytest.importorskip('rclpy')
     import os
-    import threading
     import time
 
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from ros_harness import Spinner
     from softarm_ros.nodes.serial_bridge_node import autostart, SerialBridgeNode
     from test_serial_bridge import Probe
 
@@ -228,8 +228,7 @@ def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
     executor = SingleThreadedExecutor()
     executor.add_node(bridge)
     executor.add_node(probe.node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinner = Spinner(executor)
     try:
         assert autostart(bridge)
         assert wait_until(lambda: len(probe.pressure) >= 20, 10.0)
@@ -254,8 +253,7 @@ def test_serial_bridge_handshake_and_commands(board):  # noqa: F811
         assert wait_until(board.venting, 2.0)
     finally:
         probe.stop_stream()
-        executor.shutdown(timeout_sec=2.0)
-        spinner.join(2.0)
+        spinner.stop()
         bridge.close()
         bridge.destroy_node()
         probe.node.destroy_node()

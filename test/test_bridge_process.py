@@ -11,12 +11,12 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from ros_harness import Spinner
 import serial
 from softarm_ros.hardware.sim_arduino import SimArduino
 from std_msgs.msg import Float64MultiArray
@@ -43,10 +43,9 @@ def probe():
     node = rclpy.create_node('bridge_process_probe')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinner = Spinner(executor)
     yield node
-    executor.shutdown(timeout_sec=2.0)
+    spinner.stop()
     node.destroy_node()
     rclpy.try_shutdown()
 

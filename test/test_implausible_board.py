@@ -21,6 +21,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from ros_harness import Spinner
 from sensor_msgs.msg import JointState
 from softarm_ros.nodes.pressure_controller_node import PressureControllerNode
 from softarm_ros.nodes.serial_bridge_node import autostart, SerialBridgeNode
@@ -106,8 +107,7 @@ def test_implausible_reports_are_not_published_and_vent(tmp_path):
     executor = SingleThreadedExecutor()
     for node in (bridge, controller, probe.node):
         executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinner = Spinner(executor)
     try:
         assert autostart(bridge)
         assert wait_until(lambda: probe.setpoint.get_subscription_count() >= 1, 20.0)
@@ -158,8 +158,7 @@ def test_implausible_reports_are_not_published_and_vent(tmp_path):
                           statuses(probe.bridge_status, t_last_lie)[-1][1] != DiagnosticStatus.
                           ERROR, 5.0)
     finally:
-        executor.shutdown(timeout_sec=2.0)
-        spinner.join(2.0)
+        spinner.stop()
         bridge.close()
         for node in (controller, bridge, probe.node):
             node.destroy_node()

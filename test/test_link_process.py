@@ -20,13 +20,13 @@ import math
 import re
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from ros_harness import Spinner
 from softarm_ros.hardware.transport import CONNECTED
 from softarm_ros.nodes.serial_bridge_node import autostart, SerialBridgeNode
 from softarm_ros.profile import load_profile
@@ -97,8 +97,7 @@ class BridgeOnBoard:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.bridge)
         self.executor.add_node(self.probe.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
         assert autostart(self.bridge)
         self.probe.stream([(0.3, 0.3, 0.3, 0.3)])
         assert wait_until(self.driving, 10.0), 'the bridge never drove the valves'
@@ -113,8 +112,7 @@ class BridgeOnBoard:
     def close(self) -> None:
         self.probe.stop_stream()
         self.bridge.close()
-        self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(2.0)
+        self.spinner.stop()
         self.bridge.destroy_node()
         self.probe.node.destroy_node()
         self.board.stop()

@@ -24,6 +24,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from ros_harness import Spinner
 from sensor_msgs.msg import JointState
 from softarm_ros.control.pressure import PressureController
 from softarm_ros.hardware import protocol as p
@@ -154,14 +155,12 @@ class Rig:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.bridge)
         self.executor.add_node(self.probe.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
         self.relay = relay
 
     def close(self):
         self.probe.stop_stream()
-        self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(2.0)
+        self.spinner.stop()
         self.bridge.close()
         self.bridge.destroy_node()
         self.probe.node.destroy_node()
@@ -387,8 +386,7 @@ def test_host_dies_board_vents(ros, tmp_path, sig, group):
     probe = Probe(namespace)
     executor = SingleThreadedExecutor()
     executor.add_node(probe.node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinner = Spinner(executor)
     try:
         probe.stream([(0.3, 0.3, 0.3, 0.3)])
         assert wait_until(lambda: sim.duties.any(), 30.0), 'bridge process never drove valves'
@@ -424,7 +422,7 @@ def test_host_dies_board_vents(ros, tmp_path, sig, group):
             os.killpg(proc.pid, signal.SIGKILL)  # the link process, if it outlived the bridge
         except ProcessLookupError:
             pass
-        executor.shutdown(timeout_sec=2.0)
+        spinner.stop()
         probe.node.destroy_node()
         sim.stop()
 
