@@ -214,6 +214,11 @@ def test_unreachable_goals_do_not_stall_the_valve_path():
         ros.wait_for_subscribers('tip_goal', PointStamped, timeout=STARTUP_TIMEOUT)
         wait_until(lambda: len(commands) > 30, STARTUP_TIMEOUT, 'the stack to run')
         deadline = _ik_deadline(ros)
+        # The stack joined this process's participant moments ago; a join can hold a publish of
+        # the stack (ik_node's answer too) for a few hundred ms (docs/architecture.md, "A new
+        # participant"). In CI (2026-12-25) one answer of five came after 210 ms, 1-2 s after
+        # the join. This test is about the solve's deadline, not the join.
+        time.sleep(JOIN_SETTLE)
         start = time.monotonic()
         for x, y in UNREACHABLE_GOALS:
             goal = PointStamped()
