@@ -23,7 +23,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from softarm_ros.nodes.messages import stamp_seconds
 from softarm_ros.nodes.qos import COMMAND_QOS, SENSOR_QOS
-from softarm_ros.nodes.runtime import stop_executor
+from softarm_ros.nodes.runtime import ExecutorThread as Spinner  # also for the tests
 
 NAMESPACE = '/softarm'
 
@@ -74,13 +74,7 @@ class RosHarness:
         self.executor.add_node(self.probe)
         self.nodes: list[Node] = []
         self._publishers: dict = {}
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
+        self._spinner = Spinner(self.executor, name='ros-harness')
 
     def add(self, node_class: Callable[..., Node], **overrides: Any) -> Node:
         """Construct a node in this context with parameter overrides and spin it."""
@@ -113,40 +107,11 @@ class RosHarness:
                    f'{count} subscriber(s) on {topic}')
 
     def shutdown(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=10.0)
-        stop_executor(self.executor)
+        self._spinner.stop(timeout=10.0)
         for node in self.nodes:
             node.destroy_node()
         self.probe.destroy_node()
         rclpy.try_shutdown(context=self.context)
-
-
-class Spinner:
-    """
-    An executor spun on a thread of its own until :meth:`stop`, then shut down.
-
-    ``spin_once`` in a loop until an event, the thread joined, and only then
-    ``executor.shutdown``: shutting an executor down while a thread is inside ``spin()`` let
-    Jazzy destroy the guard condition under it (``'NoneType' object has no attribute
-    'trigger'``, an unhandled exception in the thread).
-    """
-
-    def __init__(self, executor) -> None:
-        self.executor = executor
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def stop(self, timeout: float = 2.0) -> None:
-        """Stop spinning, wait for the thread, shut the executor down. Safe to call twice."""
-        self._stop.set()
-        self._thread.join(timeout)
-        self.executor.shutdown(timeout_sec=timeout)
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str = 'condition',

@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
@@ -48,13 +47,9 @@ class ArrivalProbe:
                 lambda _, stamps=stamps: stamps.append(time.monotonic()), qos)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        from softarm_ros.nodes.runtime import ExecutorThread
 
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
+        self._spinner = ExecutorThread(self.executor, name='bench-probe')
 
     def wait_for(self, topic: str, count: int, timeout: float = STARTUP_TIMEOUT) -> None:
         """Wait until ``count`` messages of ``topic`` arrived; RuntimeError after ``timeout``."""
@@ -83,9 +78,7 @@ class ArrivalProbe:
     def close(self) -> None:
         import rclpy
 
-        self._stop.set()
-        self._thread.join(timeout=10)
-        self.executor.shutdown()
+        self._spinner.stop(timeout=10.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 

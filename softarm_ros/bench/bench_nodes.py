@@ -44,21 +44,14 @@ class _Spinner:
         self.nodes = make_nodes(self.context)
         for node in self.nodes:
             self.executor.add_node(node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        from softarm_ros.nodes.runtime import ExecutorThread
 
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
+        self._spinner = ExecutorThread(self.executor, name='bench-nodes')
 
     def close(self) -> None:
         import rclpy
-        from softarm_ros.nodes.runtime import stop_executor
 
-        self._stop.set()
-        self._thread.join(timeout=10.0)
-        stop_executor(self.executor)
+        self._spinner.stop(timeout=10.0)
         for node in self.nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)

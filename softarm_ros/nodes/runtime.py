@@ -123,6 +123,35 @@ def run_node(node_class: Callable[..., Node], args: Sequence[str] | None = None,
         rclpy.try_shutdown()
 
 
+class ExecutorThread:
+    """
+    An executor spun on a thread of its own until :meth:`stop`, then shut down.
+
+    ``spin_once`` in a loop until an event, the thread joined, and only then the executor shut
+    down (:func:`stop_executor`): shutting an executor down while a thread is inside ``spin()``
+    let Jazzy destroy the guard condition under it (``'NoneType' object has no attribute
+    'trigger'``, an unhandled exception in that thread). For tests, benches and tools that spin
+    beside their own work; bringup's executors are stopped by its ordered shutdown.
+    """
+
+    def __init__(self, executor, name: str = 'softarm-executor', poll: float = 0.05) -> None:
+        self.executor = executor
+        self.poll = poll
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name=name, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=self.poll)
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop spinning, wait up to ``timeout`` [s] for the thread, shut the executor down."""
+        self._stop.set()
+        self._thread.join(timeout)
+        stop_executor(self.executor, timeout)
+
+
 def stop_executor(executor, timeout: float = 5.0) -> None:
     """
     Shut down an executor that is no longer spinning, without failing late callbacks.
