@@ -27,6 +27,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_harness import Spinner
+from softarm_ros.hardware.link_process import LinkProcess
 from softarm_ros.hardware.transport import CONNECTED
 from softarm_ros.nodes.serial_bridge_node import autostart, SerialBridgeNode
 from softarm_ros.profile import load_profile
@@ -209,3 +210,16 @@ def test_a_program_that_ends_without_stopping_its_link_vents_the_board_and_exits
         print(f'\nowner ended without stop(): exited after {took:.1f} s, the board vented')
     finally:
         board.stop()
+
+
+def test_a_link_process_that_dies_at_start_is_reported_at_once(tmp_path):
+    """A child that cannot start (here: an option SerialTransport does not take) ends its link."""
+    link = LinkProcess(str(tmp_path / 'tty'), no_such_option=1)
+    started = time.monotonic()
+    try:
+        link.start()
+        assert time.monotonic() - started < 5.0, 'start() waited for a child that had gone'
+        assert not link.wait_connected(0.5)
+        assert 'link process ended' in link.detail, link.detail
+    finally:
+        link.stop()

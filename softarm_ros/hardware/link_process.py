@@ -239,7 +239,7 @@ class LinkProcess:
         self._thread.start()
         if not self._started.wait(START_TIMEOUT):
             self.detail = f'the serial link process did not start within {START_TIMEOUT} s'
-        return self
+        return self  # not connected yet: wait_connected() says when, .detail why not
 
     def stop(self, timeout: float = 2.0) -> None:
         """Stop the child (it vents a connected board first) and the event thread."""
@@ -325,7 +325,10 @@ class LinkProcess:
                     self._dispatch(conn.recv())
             except (EOFError, OSError):
                 if not self._stopping:
-                    self._set_state(DISCONNECTED, 'the serial link process ended')
+                    code = self._process.exitcode if self._process is not None else None
+                    self._set_state(DISCONNECTED, 'the serial link process ended (exit code '
+                                    f'{code}; its traceback, if any, is on stderr)')
+                self._started.set()  # start() must not wait for a child that has gone
                 return
             self._wake_at = None
             if self.on_tick is not None and self.state == CONNECTED:
