@@ -29,7 +29,10 @@ Lifecycle (ros2_control style): configure opens the port and waits for the board
 (with the protocol version check), activate sends the board configuration (PWM frequency,
 watchdog, per-chamber ``max_pressure``) and starts forwarding commands, deactivate vents,
 cleanup and shutdown vent and close. With ``autostart`` (default) the node configures and
-activates itself. The link logic lives in :mod:`softarm_ros.hardware.transport`.
+activates itself. The link logic lives in :mod:`softarm_ros.hardware.transport`, run in a child
+process without ROS (:mod:`softarm_ros.hardware.link_process`, parameter ``link_process``) that
+also sends the heartbeats, so a publish that DDS holds with the interpreter lock cannot starve
+the board's watchdog.
 """
 
 from __future__ import annotations
@@ -96,10 +99,11 @@ class SerialBridgeNode(SoftarmLifecycleNode):
         self._pacer = ReportPacer(self.get_parameter('report_period').value)
         self.last_command: list[float] | None = None  # duties last forwarded to the board
         self._last_tx = 0.0
-        # Heartbeats go out from the serial I/O thread, so a busy executor (a loaded machine,
-        # the interpreter lock held by a long solve elsewhere) cannot starve the board's
-        # watchdog; but only while the executor has run this node's housekeeping within
-        # executor_lease, so a stuck executor still lets the board vent.
+        # Heartbeats go out from the link process (link_process false: the serial I/O thread),
+        # so a busy executor (a loaded machine, the interpreter lock held by a long solve or a
+        # publish elsewhere) cannot starve the board's watchdog; but only while the executor
+        # has run this node's housekeeping within executor_lease, so a stuck executor still
+        # lets the board vent.
         self._executor_alive: float | None = None  # last housekeeping tick; None: not yet
         self._lease_sent = 0.0  # last renewal sent to the link process
         self._last_diag = 0.0
