@@ -43,6 +43,7 @@ from softarm_ros.hardware.transport import (
     LinkStats,
     SerialTransport,
     STOPPED,
+    wait_for_connection,
 )
 
 STATS_PERIOD = 0.1  # s between the child's counter snapshots
@@ -278,12 +279,7 @@ class LinkProcess:
 
     def wait_connected(self, timeout: float) -> bool:
         """Block up to ``timeout`` [s] for the handshake; True if connected."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not self._stop.is_set():
-            if self.connected:
-                return True
-            time.sleep(0.005)
-        return self.connected
+        return wait_for_connection(self, self._stop, timeout)
 
     def send(self, message) -> bool:
         """Hand one message to the child; False if there is no link (or no child)."""

@@ -83,6 +83,21 @@ def find_device(port: str, serial_number: str = '') -> str | None:
     return port if os.path.exists(port) else None
 
 
+def wait_for_connection(link, stopped: threading.Event, timeout: float) -> bool:
+    """
+    Block up to ``timeout`` [s] until ``link.connected``, or until ``stopped`` is set.
+
+    The wait of :meth:`SerialTransport.wait_connected` and of the link process's twin
+    (:class:`softarm_ros.hardware.link_process.LinkProcess`). Returns ``link.connected``.
+    """
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not stopped.is_set():
+        if link.connected:
+            return True
+        time.sleep(0.005)
+    return link.connected
+
+
 class SerialTransport:
     """
     Framed link to the board over pyserial, with a reader thread and reconnect.
@@ -203,12 +218,7 @@ class SerialTransport:
 
     def wait_connected(self, timeout: float) -> bool:
         """Block up to ``timeout`` [s] for the handshake; True if connected."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not self._stop.is_set():
-            if self.connected:
-                return True
-            time.sleep(0.005)
-        return self.connected
+        return wait_for_connection(self, self._stop, timeout)
 
     def send(self, message) -> bool:
         """Send one message with the next sequence number; False if not sent (no link)."""
