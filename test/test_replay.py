@@ -5,6 +5,7 @@
 a corrupted reading's time.
 """
 
+from collections import Counter
 import json
 import subprocess
 import sys
@@ -131,7 +132,9 @@ def test_replay_keeps_the_timing_and_publishes_clock():
     """At --rate 2 the recording plays in half its duration; /clock follows the bag's time."""
     recording = arm_recording(12.0, goals=2)
     reader = BagReader(recording.bag)
-    times = [m.log_time for m in reader.messages(['/softarm/pressure'])]
+    recorded = [(m.log_time * 1e-9, tuple(m.decoded.data))
+                for m in reader.messages(['/softarm/pressure'], decode=True)]
+    times = [t for t, _ in recorded]
     ros = RosHarness()
     try:
         pressure = ros.record_sensor('pressure', Float64MultiArray)
@@ -146,13 +149,20 @@ def test_replay_keeps_the_timing_and_publishes_clock():
     finally:
         ros.shutdown()
     assert 'replayed' in out
-    arrivals = np.array([t for t, _ in pressure.stamped()])
-    recorded_span = (times[-1] - times[0]) * 1e-9
-    played_span = arrivals[-1] - arrivals[0]
-    assert played_span == pytest.approx(recorded_span / 2, rel=0.15)
+    # Each arrival is matched to the recorded reading it carries (by its values), so the rate
+    # is judged from the readings that arrived, wherever in the bag a loaded machine lost some:
+    # arrival time against recorded time is a line of slope 1 / rate.
+    counts = Counter(values for _, values in recorded)
+    recorded_time = {values: t for t, values in recorded if counts[values] == 1}
+    pairs = np.array([(recorded_time[tuple(m.data)], t) for t, m in pressure.stamped()
+                      if tuple(m.data) in recorded_time])
+    assert len(pairs) >= 0.8 * len(times)
+    assert pairs[-1, 0] - pairs[0, 0] >= 0.5 * (times[-1] - times[0])
+    slope = np.polyfit(pairs[:, 0], pairs[:, 1], 1)[0]
+    assert slope == pytest.approx(0.5, rel=0.15)
     ticks = [m.clock.sec + m.clock.nanosec * 1e-9 for m in clock.messages()]
     assert ticks == sorted(ticks) and len(ticks) > 50
-    assert times[0] * 1e-9 - 0.1 <= ticks[0] and ticks[-1] <= times[-1] * 1e-9 + 0.1
+    assert times[0] - 0.1 <= ticks[0] and ticks[-1] <= times[-1] + 0.1
 
 
 def test_goals_of_a_closed_loop_session_are_counted_not_compared():
