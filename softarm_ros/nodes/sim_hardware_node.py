@@ -49,6 +49,10 @@ from std_srvs.srv import Trigger
 
 DIAGNOSTIC_PERIOD = 1.0  # s, wall
 SILENCE_CHECKS = 4  # lockstep: silence checks per lockstep_timeout
+# s, wall: lockstep, before the first valve_command ever, the wait for an answer. The first
+# readings go out while the controller is still being discovered and are lost; waiting the full
+# lockstep_timeout for each (2 s in the tests) kept a freshly started stack idle for 4-5 s.
+FIRST_COMMAND_WAIT = 0.1
 
 
 class SimHardwareNode(SoftarmNode):
@@ -140,9 +144,11 @@ class SimHardwareNode(SoftarmNode):
         self._pace_timer = self.create_timer(self.step_period, self._on_pace)
         # The silence check runs four times per timeout so that a silent controller costs
         # 1-1.25 timeouts per step (checking once per timeout, jitter made it up to 2).
-        self._timers = [self._pace_timer,
-                        self.create_timer(self.params['lockstep_timeout'] / SILENCE_CHECKS,
-                                          self._on_silence)]
+        self._timers = [self._pace_timer, self._silence_timer()]
+
+    def _silence_timer(self):
+        """Lockstep: the timer that checks for a silent controller, for the wait in force."""
+        return self.create_timer(self._answer_wait() / SILENCE_CHECKS, self._on_silence)
 
     # -- inputs -------------------------------------------------------------------------
     def on_valve_command(self, msg: Float64MultiArray) -> None:
@@ -158,8 +164,12 @@ class SimHardwareNode(SoftarmNode):
             duty = np.zeros(self.n_valves)  # a non-finite command is a fault: vent
         self._duty = np.clip(duty, 0.0, 1.0)
         self.last_command = self._duty.tolist()
+        first = self._last_command_wall is None
         self._last_command_wall = time.monotonic()
         self._watchdog_tripped = False
+        if first and self.params['lockstep']:  # the full lockstep_timeout from now on
+            self.destroy_timer(self._timers.pop())
+            self._timers.append(self._silence_timer())
         if self.params['lockstep'] and not self._answered:
             self._answered = True
             self._step_when_due()
@@ -187,11 +197,18 @@ class SimHardwareNode(SoftarmNode):
         if self._answered:
             self.on_step()
 
+    def _answer_wait(self) -> float:
+        """Lockstep: wall seconds to wait for an answer (shorter before any command) [s]."""
+        if self._last_command_wall is None:
+            return min(self.params['lockstep_timeout'], FIRST_COMMAND_WAIT)
+        return self.params['lockstep_timeout']
+
     def _on_silence(self) -> None:
         """Lockstep: no command answered within ``lockstep_timeout``: advance anyway."""
         if not self._answered and \
-                time.monotonic() - self._waiting_since >= self.params['lockstep_timeout']:
-            self.diagnostics.count('lockstep_timeouts')
+                time.monotonic() - self._waiting_since >= self._answer_wait():
+            if self._last_command_wall is not None:  # before any command: nobody to wait for
+                self.diagnostics.count('lockstep_timeouts')
             self._answered = True
             self.on_step()
 
