@@ -74,6 +74,7 @@ class RosHarness:
         self.executor.add_node(self.probe)
         self.nodes: list[Node] = []
         self._publishers: dict = {}
+        self._clients: dict = {}
         self._spinner = Spinner(self.executor, name='ros-harness')
 
     def add(self, node_class: Callable[..., Node], **overrides: Any) -> Node:
@@ -106,6 +107,17 @@ class RosHarness:
         wait_until(lambda: self._publishers[key].get_subscription_count() >= count, timeout,
                    f'{count} subscriber(s) on {topic}')
 
+    def call(self, srv_type, name: str, request, timeout: float = 20.0, resend: float = 2.0):
+        """
+        Return the response of an idempotent service call from the probe (see :func:`call`).
+
+        ``name`` is resolved in the probe's namespace, as topics are.
+        """
+        key = (name, srv_type)
+        if key not in self._clients:
+            self._clients[key] = self.probe.create_client(srv_type, name)
+        return call(self._clients[key], request, timeout, resend)
+
     def shutdown(self) -> None:
         self._spinner.stop(timeout=10.0)
         for node in self.nodes:
@@ -123,6 +135,30 @@ def wait_until(predicate: Callable[[], bool], timeout: float, what: str = 'condi
             return
         time.sleep(poll)
     raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+
+def call(client, request, timeout: float = 20.0, resend: float = 2.0):
+    """
+    Return the response to ``request`` on ``client``; fail the test after ``timeout`` wall s.
+
+    For idempotent requests (parameters, vent): the request is sent again every ``resend`` s
+    until one is answered. ``wait_for_service`` is true once the server's request reader has
+    matched the client, but a response written before the server has matched the client's
+    response reader is lost: with two test workers a SetParameters call to a freshly started
+    ik_node once went unanswered for 20 s.
+    """
+    deadline = time.monotonic() + timeout
+    assert client.wait_for_service(timeout_sec=timeout), f'no {client.srv_name} service'
+    futures = []
+    while time.monotonic() < deadline:
+        futures.append(client.call_async(request))
+        resent = min(time.monotonic() + resend, deadline)
+        while time.monotonic() < resent:
+            for future in futures:
+                if future.done():
+                    return future.result()
+            time.sleep(0.01)
+    raise AssertionError(f'timed out after {timeout} s waiting for {client.srv_name}')
 
 
 def sim_time(recorder: Recorder) -> float:

@@ -81,12 +81,10 @@ def _open_loop_misses(goals) -> list[float]:
 
 
 def _set(ros: RosHarness, node: str, name: str, value: bool) -> None:
-    client = ros.probe.create_client(SetParameters, f'{node}/set_parameters')
-    assert client.wait_for_service(timeout_sec=20.0)
-    future = client.call_async(SetParameters.Request(parameters=[Parameter(
-        name=name, value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))]))
-    wait_until(future.done, 20.0, f'{node} to set {name}')
-    assert future.result().results[0].successful, future.result().results[0].reason
+    result = ros.call(SetParameters, f'{node}/set_parameters', SetParameters.Request(
+        parameters=[Parameter(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_BOOL, bool_value=value))])).results[0]
+    assert result.successful, result.reason
 
 
 def _errors(tips, goal, start, end):

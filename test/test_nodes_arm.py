@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
-from ros_harness import RosHarness, sim_time, wait_until
+from ros_harness import call, RosHarness, sim_time, wait_until
 from sensor_msgs.msg import JointState
 from softarm_ros.models.discretized import PlanarArm
 from softarm_ros.nodes.diagnostics import key_values
@@ -189,13 +189,6 @@ def test_bad_goal_after_a_good_one_keeps_the_arm_where_it_is(stack):
     assert tip_error(rec['truth'].last(), goal) <= TRUE_TOLERANCE
 
 
-def _call(ros, client, request, timeout=20.0):
-    assert client.wait_for_service(timeout_sec=timeout)
-    future = client.call_async(request)
-    wait_until(future.done, timeout, 'a service response')
-    return future.result()
-
-
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize('node,name,value', [
     ('ik_node', 'max_pressure', 1e5),
@@ -208,11 +201,11 @@ def test_safety_limits_are_read_only_at_run_time(stack, node, name, value):
     ros, _ = stack
     setter = ros.probe.create_client(SetParameters, f'{node}/set_parameters')
     getter = ros.probe.create_client(GetParameters, f'{node}/get_parameters')
-    before = _call(ros, getter, GetParameters.Request(names=[name])).values[0]
+    before = call(getter, GetParameters.Request(names=[name])).values[0]
     request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-    result = _call(ros, setter, request).results[0]
+    result = call(setter, request).results[0]
     assert not result.successful
-    after = _call(ros, getter, GetParameters.Request(names=[name])).values[0]
+    after = call(getter, GetParameters.Request(names=[name])).values[0]
     assert after.double_value == before.double_value != value
 
 
@@ -225,7 +218,7 @@ def test_parameter_validation_refuses_bad_values_and_accepts_good_ones(stack):
     def set_one(name, value):
         request = SetParameters.Request(
             parameters=[Parameter(name, value=value).to_parameter_msg()])
-        return _call(ros, setter, request).results[0]
+        return call(setter, request).results[0]
 
     assert not set_one('tolerance', 1.0).successful  # above the 0.05 m range
     assert not set_one('workspace', [0.2, 0.1, -0.1, 0.1]).successful  # x_min > x_max

@@ -82,12 +82,10 @@ def test_out_of_range_setpoint_is_refused(joint_stack):
 @pytest.mark.timeout(120)
 def test_max_duty_is_read_only(joint_stack):
     ros, _, _ = joint_stack
-    client = ros.probe.create_client(SetParameters, 'joint_controller_node/set_parameters')
-    assert client.wait_for_service(timeout_sec=20.0)
-    future = client.call_async(SetParameters.Request(
-        parameters=[Parameter('max_duty', value=0.5).to_parameter_msg()]))
-    wait_until(future.done, 20.0, 'the set_parameters response')
-    assert not future.result().results[0].successful
+    response = ros.call(SetParameters, 'joint_controller_node/set_parameters',
+                        SetParameters.Request(
+                            parameters=[Parameter('max_duty', value=0.5).to_parameter_msg()]))
+    assert not response.results[0].successful
 
 
 @pytest.mark.timeout(300)

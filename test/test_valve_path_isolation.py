@@ -44,7 +44,7 @@ from softarm_ros.bench._stack import interrupt
 from softarm_ros.profile import load_profile
 from std_msgs.msg import Float64MultiArray
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.solo]
 
 PROFILE = 'two_segment_arm'
 RATE = 30.0  # Hz: the profile's report period is 1/30 s
@@ -248,11 +248,9 @@ def _ik_deadline(ros: RosHarness) -> float:
     """ik_node's ``deadline`` parameter [s], read over its parameter service."""
     from rcl_interfaces.srv import GetParameters
 
-    client = ros.probe.create_client(GetParameters, 'ik_node/get_parameters')
-    assert client.wait_for_service(timeout_sec=20.0)
-    future = client.call_async(GetParameters.Request(names=['deadline']))
-    wait_until(future.done, 20.0, 'ik_node parameters')
-    return float(future.result().values[0].double_value)
+    response = ros.call(GetParameters, 'ik_node/get_parameters',
+                        GetParameters.Request(names=['deadline']))
+    return float(response.values[0].double_value)
 
 
 def _ik_answer(diagnostics, seen: int, goal) -> float | None:
