@@ -29,8 +29,13 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/softarm demo
 
+# The suite in two parts: most of it on two workers (pytest-xdist; its tests wait on real time
+# far more than they compute: ~11 min instead of ~22), then, alone, the tests marked `solo`:
+# they load the machine on purpose or calibrate against its speed. Exit status 5 (no test
+# collected in a part, e.g. PYTEST_ARGS naming one file) is not a failure.
 test: $(STAMP)
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 -m 'not solo' $(PYTEST_ARGS); rc=$$?; [ $$rc = 0 ] || [ $$rc = 5 ] || exit $$rc
+	$(PY) -m pytest -m solo $(PYTEST_ARGS); rc=$$?; [ $$rc = 0 ] || [ $$rc = 5 ] || exit $$rc
 
 # The fast tier: no ROS, no pty, no firmware, nothing slow (test/conftest.py marks each test
 # from what it does). Its modules do not import rclpy, so it also runs without ROS installed.

@@ -55,24 +55,31 @@ USER_DOMAIN = 42
 VALID_DOMAINS = range(0, 102)
 
 
-def domain_for(pid: int, forced: str | None = None) -> int:
+def domain_for(pid: int, forced: str | None = None, worker: str | None = None,
+               parent: int | None = None) -> int:
     """
     Return the ROS domain id of test process ``pid``.
 
-    ``forced`` (SOFTARM_TEST_DOMAIN_ID) is used when it is an integer in 0..101.
+    ``forced`` (SOFTARM_TEST_DOMAIN_ID) is used when it is an integer in 0..101. A pytest-xdist
+    worker (``worker`` 'gwN', ``parent`` the pid of the run's main process) takes the N-th
+    domain after its run's, so the workers of one run never share one.
     """
     if forced is not None and re.fullmatch(r'\s*\d+\s*', forced) \
             and int(forced) in VALID_DOMAINS:
         return int(forced)
-    domain = TEST_DOMAINS[pid % len(TEST_DOMAINS)]
-    return domain + 1 if domain == USER_DOMAIN else domain
+    domains = [d for d in TEST_DOMAINS if d != USER_DOMAIN]
+    index = re.fullmatch(r'gw(\d+)', worker or '')
+    key = parent + 1 + int(index.group(1)) if index and parent is not None else pid
+    return domains[key % len(domains)]
 
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 # Always a per-process domain, also under `make test`: two concurrent runs on one domain see
 # each other's nodes (seen: one run's valve_command stream driving another run's simulator).
 os.environ['ROS_DOMAIN_ID'] = str(domain_for(os.getpid(),
-                                             os.environ.get('SOFTARM_TEST_DOMAIN_ID')))
+                                             os.environ.get('SOFTARM_TEST_DOMAIN_ID'),
+                                             os.environ.get('PYTEST_XDIST_WORKER'),
+                                             os.getppid()))
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 # --------------------------------------------------------------------------------------------

@@ -34,7 +34,7 @@ from softarm_ros.profile import load_profile
 from softarm_ros.sim.board_process import BoardProcess
 from test_serial_bridge import Probe, unique_namespace, wait_until
 
-pytestmark = [pytest.mark.ros, pytest.mark.hardware]
+pytestmark = [pytest.mark.ros, pytest.mark.hardware, pytest.mark.solo]
 
 STALL = 0.35  # s: the longest publish stall measured (docs/architecture.md)
 UNDER_LEASE = 0.45  # s: the longest hold that must not vent (executor_lease 0.5 s, renewed

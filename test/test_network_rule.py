@@ -19,7 +19,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFTEST = Path(__file__).resolve().parent / 'conftest.py'
-RULE_VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'SOFTARM_TEST_DOMAIN_ID')
+RULE_VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'SOFTARM_TEST_DOMAIN_ID',
+                  'PYTEST_XDIST_WORKER')
 
 # Runs in the child after its own setup (``setup``, below): wraps rclpy.init so that the
 # environment is read at the moment rclpy starts, and refuses to start it off loopback.
@@ -68,6 +69,13 @@ def test_domain_for_stays_in_the_test_range_and_off_the_user_domain():
     assert set(domains) <= set(TEST_DOMAINS) - {USER_DOMAIN}
     # spread over every test domain, so that concurrent runs rarely share one
     assert set(domains) == set(TEST_DOMAINS) - {USER_DOMAIN}
+
+
+def test_the_workers_of_one_xdist_run_get_different_domains():
+    for parent in [*range(0, 200), 2**22 - 1]:
+        domains = [domain_for(parent + 1 + n, worker=f'gw{n}', parent=parent) for n in range(4)]
+        assert len(set(domains)) == 4, (parent, domains)
+        assert set(domains) <= set(TEST_DOMAINS) - {USER_DOMAIN}
 
 
 @pytest.mark.parametrize('forced, expected', [('7', 7), ('0', 0), ('101', 101),
