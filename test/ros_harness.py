@@ -142,10 +142,11 @@ def call(client, request, timeout: float = 20.0, resend: float = 2.0):
     Return the response to ``request`` on ``client``; fail the test after ``timeout`` wall s.
 
     For idempotent requests (parameters, vent): the request is sent again every ``resend`` s
-    until one is answered. ``wait_for_service`` is true once the server's request reader has
-    matched the client, but a response written before the server has matched the client's
-    response reader is lost: with two test workers a SetParameters call to a freshly started
-    ik_node once went unanswered for 20 s.
+    until one is answered. Seen with two test workers: a SetParameters call to a freshly
+    started ik_node unanswered for 20 s after ``wait_for_service`` had returned. The likely
+    cause: ``wait_for_service`` is true once the server's request reader has matched the
+    client, and a response written before the server has matched the client's response reader
+    is lost.
     """
     deadline = time.monotonic() + timeout
     assert client.wait_for_service(timeout_sec=timeout), f'no {client.srv_name} service'

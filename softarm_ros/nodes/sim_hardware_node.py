@@ -71,7 +71,8 @@ class SimHardwareNode(SoftarmNode):
             Param('lockstep', False, 'advance only after a valve_command answered the last '
                   'pressure (deterministic closed loops in simulated time)'),
             Param('lockstep_timeout', 0.5, 'wall seconds to wait for a valve_command in '
-                  'lockstep before advancing anyway [s]', 0.001, 10.0),
+                  'lockstep before advancing anyway (at most 0.1 s until the first command) '
+                  '[s]', 0.001, 10.0),
             Param('seed', 0, 'seed of the chamber spread and the sensor noise', 0, 2**31 - 1,
                   read_only=True),
             Param('max_pressure', limits['max_pressure'], 'over-pressure limit per chamber: '
