@@ -71,8 +71,8 @@ class SimHardwareNode(SoftarmNode):
             Param('lockstep', False, 'advance only after a valve_command answered the last '
                   'pressure (deterministic closed loops in simulated time)'),
             Param('lockstep_timeout', 0.5, 'wall seconds to wait for a valve_command in '
-                  'lockstep before advancing anyway (at most 0.1 s until the first command) '
-                  '[s]', 0.001, 10.0),
+                  f'lockstep before advancing anyway (at most {FIRST_COMMAND_WAIT:g} s until the '
+                  'first command) [s]', 0.001, 10.0),
             Param('seed', 0, 'seed of the chamber spread and the sensor noise', 0, 2**31 - 1,
                   read_only=True),
             Param('max_pressure', limits['max_pressure'], 'over-pressure limit per chamber: '
@@ -114,6 +114,7 @@ class SimHardwareNode(SoftarmNode):
                                  COMMAND_QOS)
         self.create_service(Trigger, 'vent', self.on_vent)
         self._timers: list = []
+        self._silence = None  # lockstep: the silent-controller check, one of _timers
         self._pace_timer = None
         self._start_timer()
         self.create_timer(DIAGNOSTIC_PERIOD, self.publish_diagnostics)
@@ -136,7 +137,7 @@ class SimHardwareNode(SoftarmNode):
         """Free-running: one step per timer tick. Lockstep: pacing + timeout timers only."""
         for timer in self._timers:
             self.destroy_timer(timer)
-        self._pace_timer = None
+        self._pace_timer = self._silence = None
         if not self.params['lockstep']:
             self._timers = [self.create_timer(self.step_period, self.on_step)]
             return
@@ -145,11 +146,17 @@ class SimHardwareNode(SoftarmNode):
         self._pace_timer = self.create_timer(self.step_period, self._on_pace)
         # The silence check runs four times per timeout so that a silent controller costs
         # 1-1.25 timeouts per step (checking once per timeout, jitter made it up to 2).
-        self._timers = [self._pace_timer, self._silence_timer()]
+        self._timers = [self._pace_timer]
+        self._restart_silence_check()
 
-    def _silence_timer(self):
-        """Lockstep: the timer that checks for a silent controller, for the wait in force."""
-        return self.create_timer(self._answer_wait() / SILENCE_CHECKS, self._on_silence)
+    def _restart_silence_check(self) -> None:
+        """Lockstep: (re-)create the silent-controller check for the wait now in force."""
+        if self._silence is not None:
+            self._timers.remove(self._silence)
+            self.destroy_timer(self._silence)
+        self._silence = self.create_timer(self._answer_wait() / SILENCE_CHECKS,
+                                          self._on_silence)
+        self._timers.append(self._silence)
 
     # -- inputs -------------------------------------------------------------------------
     def on_valve_command(self, msg: Float64MultiArray) -> None:
@@ -169,8 +176,7 @@ class SimHardwareNode(SoftarmNode):
         self._last_command_wall = time.monotonic()
         self._watchdog_tripped = False
         if first and self.params['lockstep']:  # the full lockstep_timeout from now on
-            self.destroy_timer(self._timers.pop())
-            self._timers.append(self._silence_timer())
+            self._restart_silence_check()
         if self.params['lockstep'] and not self._answered:
             self._answered = True
             self._step_when_due()
