@@ -24,7 +24,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
-from ros_harness import Spinner
+from ros_harness import call, Spinner
 from sensor_msgs.msg import JointState
 from softarm_ros.control.pressure import PressureController
 from softarm_ros.hardware import protocol as p
@@ -135,10 +135,7 @@ class Probe:
             self._streaming = None
 
     def call_vent(self, timeout=2.0):
-        assert self.vent.wait_for_service(timeout_sec=timeout)
-        future = self.vent.call_async(Trigger.Request())
-        assert wait_until(future.done, timeout)
-        return future.result()
+        return call(self.vent, Trigger.Request(), timeout)
 
     def last_diag(self):
         return self.diagnostics[-1] if self.diagnostics else None
