@@ -129,8 +129,10 @@ def _feedback(**kwargs):
 
     defaults = {'resolve_step': 1e-4, 'resolve_period': 0.05, 'timeout': 0.5,
                 'settle_distance': 2e-3, 'delay': 0.0, 'time_constant': 0.2, 'damping': 0.0}
+    # robustness_filter 0: these tests check the plain law's arithmetic (the filter's own
+    # tests are at the end).
     return CorrectedGoal(2, TipCorrectionParams(gain=2.0, fine_gain=2.0,
-                                                max_correction=0.05),
+                                                max_correction=0.05, robustness_filter=0.0),
                          **{**defaults, **kwargs})
 
 
@@ -368,3 +370,77 @@ def test_a_goal_commanded_before_any_measurement_is_predicted_from_the_first_one
     assert fb.measure([0.10, 0.0], 0.0, 0.0) is None
     assert fb.settling and np.linalg.norm(fb.pending) > 0.019
     np.testing.assert_allclose(fb.correction, [0.0, 0.0])
+
+
+# -- the robustness filter (filtered Smith predictor) ----------------------------------------
+
+def _model_error_loop(robustness_filter, model_error, seconds=12.0, rate=60.0, gain=5.0):
+    """
+    Close the corrector's loop on a tip the model gets wrong by ``model_error(t)`` [m].
+
+    The tip is where the model puts the corrected target, plus the model error (the actuators
+    instant: nothing pending); returns (times [s], corrections (T, 2) [m]).
+    """
+    corrector = TipCorrector(2, TipCorrectionParams(gain=gain, fine_gain=gain,
+                                                    robustness_filter=robustness_filter))
+    goal = np.array([0.1, 0.0])
+    times, corrections = [], []
+    for k in range(int(seconds * rate)):
+        t = k / rate
+        measured = goal + corrector.correction + model_error(t)
+        corrector.update(goal, measured, t, pending=np.zeros(2))
+        times.append(t)
+        corrections.append(corrector.correction.copy())
+    return np.array(times), np.array(corrections)
+
+
+@pytest.mark.parametrize('robustness_filter', [0.0, 0.3])
+def test_a_constant_model_error_is_removed_exactly_with_or_without_the_filter(robustness_filter):
+    """Truth: at rest the tip is on the goal, so the correction is minus the model error."""
+    delta = np.array([2e-3, -1e-3])
+    _, corrections = _model_error_loop(robustness_filter, lambda t: delta)
+    np.testing.assert_allclose(corrections[-1], -delta, atol=1e-7)
+
+
+@pytest.mark.parametrize('robustness_filter', [0.0, 0.3])
+def test_the_filter_attenuates_a_model_error_at_the_arms_resonance_as_its_transfer_function(
+        robustness_filter):
+    """
+    A model error swinging at 1 Hz (the arm's resonance) reaches the correction attenuated.
+
+    Truth: the linear loop's frequency response. With the model error d(t) independent of the
+    correction, the law is c' = -k (c + F d), F = 1 / (tau s + 1): the correction's amplitude is
+    A k / sqrt(k^2 + w^2) / sqrt(1 + (w tau)^2) (k = 5/s, w = 2 pi rad/s; within 5 %: the
+    60 Hz discretisation).
+    """
+    amplitude, w, k, tau = 1e-3, 2 * np.pi, 5.0, robustness_filter
+    times, corrections = _model_error_loop(
+        tau, lambda t: np.array([amplitude * np.sin(w * t), 0.0]), gain=k)
+    late = times >= 6.0  # the start's transient gone
+    swing = (corrections[late, 0].max() - corrections[late, 0].min()) / 2
+    expected = amplitude * k / np.hypot(k, w) / np.hypot(1.0, w * tau)
+    assert swing == pytest.approx(expected, rel=0.05)
+
+
+def test_settled_tip_is_the_mean_of_the_last_half_second_once_the_goal_has_settled():
+    """
+    The sample a goal leaves for the model's scale fit: only once it settled, and its mean.
+
+    Truth: the mean of the measurements of the last 0.5 s (alternating +-0.2 mm about a point:
+    the point itself); None before any goal, while the gate is closed, and when the tracker is
+    stale; a new goal starts afresh.
+    """
+    fb = _feedback(time_constant=1e-3)
+    assert fb.settled_tip(0.0) is None  # no goal
+    fb.commanded([0.1, 0.0], [0.1, 0.0], [0.1, 0.0], wall=-10.0)
+    centre = np.array([0.099, 0.001])
+    seen = []
+    for k in range(90):  # 1.5 s at 60 Hz
+        fb.measure(centre + [0.0, 2e-4 * (-1) ** k], k / 60.0, k / 60.0)
+        seen.append(fb.settled_tip(k / 60.0))
+    assert seen[5] is None  # the gate is still closed: the rest test has not seen 0.3 s yet
+    np.testing.assert_allclose(seen[-1], centre, atol=1e-5)
+    assert fb.settled_tip(89 / 60.0 + 1.0) is None  # the tracker silent for 1 s: stale
+    fb.commanded([0.12, 0.0], [0.12, 0.0], [0.12, 0.0], wall=1.5)  # a new goal: moving
+    fb.measure(centre, 1.52, 1.52)
+    assert fb.settled_tip(1.52) is None

@@ -23,7 +23,18 @@ At rest (``pending`` = 0) the law is the plain task-space integral of the tip er
 constant model error (stiffness, dead load, base offset) is removed exactly, whatever the
 actuator model's error. For a robot the
 model gets right up to a gain ``s`` (true move = ``s`` x model move) the error decays like
-``exp(-s * gain * t)`` once the arm has arrived.
+``exp(-s * gain * t)`` once the arm has arrived (``robustness_filter`` 0).
+
+* **Robustness filter** (the filtered Smith predictor: J. E. Normey-Rico and E. F. Camacho,
+  "Robust tuning of dead-time compensators for processes with an integrator and long
+  dead-time", IEEE Trans. Automatic Control, 1999): written with the model's tip ``y_cmd``
+  for the setpoint in force, taken as ``g + c``, the law is
+  ``c' = gain * (-c - d)`` with ``d = m - (y_cmd - pending)``, the measured tip's departure from
+  the predicted one: the model error. Where the actuator model is wrong (its overshoot, a
+  flow-limited fill) ``d`` carries the misfit at the arm's ~1 Hz resonance, and the loop rang
+  there (lockstep, model exact: 0.3 mm of wander after the goals' big moves). ``d`` is
+  low-passed with the time constant ``robustness_filter`` [s] before it is integrated; a
+  constant model error still passes whole, so it is still removed exactly.
 
 * **Settling gate**: after a new goal, nothing is integrated until ``|pending|`` has come
   within ``settle_distance`` *and* the measured tip is at rest (the last ``rest_window`` s of
@@ -58,6 +69,16 @@ MAX_STEP_TIME = 0.05  # s: the longest dt one measurement integrates (3 samples 
 # where the model's tip hardly moves (left, the integral winds up along that direction).
 BACK_CALCULATE = 1e-5
 ERROR_SMOOTHING = 0.1  # s: time constant of the error whose size schedules the gain
+# s: the robustness filter of the planar arm (module doc), whose tip rings at ~1 Hz after a move
+# (lockstep, model exact: worst mean error 0.32 -> 0.16 mm). The 3-D robots' simulated tips follow
+# their chambers with a first-order lag and do not ring; there a filter only slows the loop
+# (the 15 % stiffer extensor arm's first goal: over 3 s with 0.3 s), so theirs is 0.
+ARM_ROBUSTNESS_FILTER = 0.3
+
+
+def robustness_filter_for(section: str) -> float:
+    """Return the default robustness filter [s] of a tip-goal model's profile section."""
+    return ARM_ROBUSTNESS_FILTER if section == 'arm' else 0.0
 
 
 @dataclass(frozen=True)
@@ -69,7 +90,8 @@ class TipCorrectionParams:
     gain as the error goes to zero (linear between); max_correction [m].
 
     stale_after [s]; outlier_distance [m]; reseat_after: consecutive mutually consistent outliers
-    taken as a real jump.
+    taken as a real jump; robustness_filter [s]: time constant of the model-error estimate's
+    low-pass (module doc; 0: none, the plain law).
     """
 
     gain: float = 10.0
@@ -79,6 +101,7 @@ class TipCorrectionParams:
     stale_after: float = 0.5
     outlier_distance: float = 0.005
     reseat_after: int = 5
+    robustness_filter: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ('gain', 'fine_gain', 'fine_band', 'max_correction', 'stale_after',
@@ -88,6 +111,10 @@ class TipCorrectionParams:
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
         if int(self.reseat_after) < 1:
             raise ValueError(f'reseat_after must be >= 1, got {self.reseat_after!r}')
+        if not (isinstance(self.robustness_filter, (int, float)) and
+                math.isfinite(self.robustness_filter) and self.robustness_filter >= 0):
+            raise ValueError('robustness_filter must be a finite number >= 0, got '
+                             f'{self.robustness_filter!r}')
 
 
 class TipCorrector:
@@ -104,11 +131,13 @@ class TipCorrector:
         self.rejected = 0  # outliers rejected, in total
         self._rejections: list[np.ndarray] = []  # consecutive rejections, for a re-seat
         self._smoothed = np.zeros(dimensions)  # [m] the integrated error, low-passed
+        self._model_error: np.ndarray | None = None  # [m] d of the module doc, low-passed
 
     def reset(self) -> None:
         """Forget the correction (a new goal): zero, and the gain back to ``fine_gain``."""
         self.correction = np.zeros(self.dimensions)
         self._smoothed = np.zeros(self.dimensions)
+        self._model_error = None
 
     def target(self, goal) -> np.ndarray:
         """Return the target to hand to the IK for ``goal`` [m]: goal + correction."""
@@ -149,6 +178,16 @@ class TipCorrector:
             # seen now has not lasted through it, and one step of gain * gap would jump.
             dt = min(max(float(now) - self.last_time, 0.0), p.stale_after, MAX_STEP_TIME)
             error = g - m if pending is None else g - m - self._vector(pending, 'pending')
+            if p.robustness_filter > 0:
+                # The robustness filter (module doc): error = -c - d, with d low-passed; the
+                # first integrated sample starts the filter (the gate just opened).
+                model_error = -(error + self.correction)
+                if self._model_error is None:
+                    self._model_error = model_error
+                else:
+                    self._model_error = self._model_error + dt / (p.robustness_filter + dt) * (
+                        model_error - self._model_error)
+                error = -self.correction - self._model_error
             # Gain scheduled on the error's size: ``gain`` for a miss, ``fine_gain`` near the
             # goal, where the full gain would integrate the tracker's noise into a wander of
             # the tip (0.3 mm noise at 60 Hz: ~0.1 mm rms per axis at 10/s, ~0.05 at 2/s).
@@ -208,6 +247,10 @@ class CorrectedGoal:
     # of 5 mm amplitude by 2 mm or more over 0.3 s, even at its turning point).
     REST_WINDOW = 0.3  # s
     REST_SPREAD = 2e-3  # m
+    # The settled tip a goal leaves (settled_tip(), the model's scale fit): the accepted
+    # measurements of the last SETTLED_WINDOW s averaged (30 at 60 Hz: the tracker's 0.3 mm
+    # noise to 0.05 mm per axis).
+    SETTLED_WINDOW = 0.5  # s
 
     def __init__(self, dimensions: int, params: TipCorrectionParams | None = None,
                  resolve_step: float = 1e-4, resolve_period: float = 0.05,
@@ -252,6 +295,7 @@ class CorrectedGoal:
         self.rest_window = float(rest_window)
         self.rest_spread = float(rest_spread)
         self._recent: deque = deque()  # (stamp [s], point [m]) over the last rest_window
+        self._accepted: deque = deque()  # (stamp [s], point [m]) over SETTLED_WINDOW
 
     @property
     def correction(self) -> np.ndarray:
@@ -272,6 +316,7 @@ class CorrectedGoal:
             # fold of the model's reachable set (docs/models.md "Closed-loop tip control").
             self.settling = True
             self.reset()
+            self._accepted.clear()  # the last goal's tip is not this one's
         self.goal = goal
         self.saturated = False
         self._posted = self.corrector._vector(target, 'target')
@@ -345,6 +390,9 @@ class CorrectedGoal:
         if not self.corrector.update(self.goal, point, stamp, saturated=self.saturated,
                                      pending=self.pending, integrate=not self.settling):
             return None
+        self._accepted.append((float(stamp), self.corrector.last_accepted))
+        while self._accepted and self._accepted[0][0] < float(stamp) - self.SETTLED_WINDOW:
+            self._accepted.popleft()
         if self.settling:
             return None
         target = self.corrector.target(self.goal)
@@ -358,6 +406,22 @@ class CorrectedGoal:
         # predicted from now, so the solve's own time is not integrated as more error.
         self._commanded = target.copy()
         return target
+
+    def settled_tip(self, wall: float) -> np.ndarray | None:
+        """
+        Return the measured tip [m] the goal in force has settled at, or ``None``.
+
+        The mean of the accepted measurements of the last :data:`SETTLED_WINDOW` s, when the
+        gate has opened (the goal's move is over), the tip is at rest (the gate's rest test)
+        and the tracker is not stale at ``wall`` [s]; ``None`` otherwise (no goal, still
+        moving, too few measurements).
+        """
+        if self.goal is None or self.settling or self.stale(wall) or not self._at_rest():
+            return None
+        if not self._accepted or \
+                self._accepted[-1][0] - self._accepted[0][0] < 0.8 * self.SETTLED_WINDOW:
+            return None
+        return np.mean([p for _, p in self._accepted], axis=0)
 
     def _at_rest(self) -> bool:
         """Return True when the last ``rest_window`` s of measurements lie in ``rest_spread``."""
