@@ -187,6 +187,10 @@ def test_closed_loop_reaches_goals_the_open_loop_misses(tmp_path):
     counts = [{kv.key: kv.value for kv in s.values} for _, m in diagnostics.stamped()
               for s in m.status if s.name.endswith('ik_node')]
     assert int(counts[-1].get('outlier_measurements', 0)) >= 1, counts[-1]
+    # The model learnt from the settled goals: its scales are the truth's (within 3 %).
+    assert int(counts[-1].get('model_fits', 0)) >= 5, counts[-1]
+    scales = [float(v) for v in counts[-1]['model_scales'].strip('[]').split(',')]
+    np.testing.assert_allclose(scales, [STIFFNESS, LOAD], rtol=0.03)
 
 
 def _chamber_robot_goals(name: str) -> list:

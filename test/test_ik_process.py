@@ -72,3 +72,27 @@ def test_fresh_ignores_the_warm_start_here_and_in_the_child(process):
     clean = GoalSolver(ARM, LOAD, MAX_PRESSURE, 1e-3, 1e-5, None).solve(target)
     for outcome in (history.solve(target, fresh=True), process.solve(target, fresh=True)):
         np.testing.assert_array_equal(outcome.result.pressures, clean.result.pressures)
+
+
+def test_the_child_fits_the_scales_and_solves_with_them(process):
+    """
+    Truth: the in-process fit on the same samples, and the in-process solver rescaled by it.
+
+    Samples: the model made 10 % stiffer (its own forward model, noise-free).
+    """
+    import dataclasses
+
+    from softarm_ros.ik.scale_fit import fit_arm_scales, scaled_arm
+
+    stiffer = scaled_arm(ARM, 1.1)
+    samples = [(p, stiffer.solve(p, LOAD).tip[:2]) for p in ([20e3, -20e3], [10e3, 30e3])]
+    here = fit_arm_scales(ARM, LOAD, samples)
+    there = process.fit(samples)
+    assert there == here
+    process.settings = dataclasses.replace(SETTINGS, stiffness_scale=there.stiffness,
+                                           load_scale=there.load)
+    local = GoalSolver(ARM, LOAD, MAX_PRESSURE, 1e-3, 1e-5, None)
+    local.rescale(here.stiffness, here.load)
+    target = ARM.solve([15e3, 5e3], LOAD).tip[:2]
+    np.testing.assert_array_equal(process.solve(target).result.pressures,
+                                  local.solve(target).result.pressures)

@@ -40,10 +40,9 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
     Mismatched arm (E +15 %, dead load +20 %): open loop misses by 5-30 mm.
 
     Closed loop, every goal ends within 0.5 mm of the true tip, and is within it for good after
-    3 s at most: the issue's row. Seed 0: 1.9-2.9 s; seeds 0-3: 1.9-2.9 s, all 28 within 3 s
-    (``softarm bench --only tip_loop``; before the gate's rest test, 0.9-2.8 s and once 3.16 s).
-    Until the bench averaged its pressure readings as the valve board does, the two far goals
-    took 2.2-4.6 s.
+    3 s at most: the issue's row. With the model's scale fit and the robustness filter
+    (2026-12-25): seeds 0-3, 1.1-2.0 s; before them 1.9-2.9 s (``softarm bench --only
+    tip_loop``). Truth also: the fit learnt the truth's own scales (1.15, 1.2) within 1 %.
     """
     goals = _goals()
     profile = _profile(tmp_path, MISMATCH)
@@ -53,25 +52,28 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
     errors, times = settle_times(run, goals, REACHED)
     assert max(errors) <= REACHED, errors
     assert max(times) <= 3.0, times
+    assert len(run.fits) == len(goals) - 1  # every goal but the last settled and was a sample
+    assert run.fits[-1].stiffness == pytest.approx(MISMATCH['stiffness_scale'], rel=0.01)
+    assert run.fits[-1].load == pytest.approx(MISMATCH['load_scale'], rel=0.01)
 
 
-@pytest.mark.xfail(strict=False, reason='not met (issue 16 open): mean errors over the last '
-                   '0.5 s of 3 s, closed loop 0.12-0.32 mm, open loop 0.02-0.16 mm (worst per '
-                   'goal over seeds 0-3, softarm bench --only tip_loop): at the fourth and '
-                   "sixth goals the tracker's noise, integrated at the fine gain, still moves "
-                   'the tip by a few tenths of a millimetre')
 def test_truth_is_the_model_closed_loop_keeps_the_tip_within_0_2_mm(tmp_path):
     """
     Truth = model: the open loop is already right; the closed loop must not spoil it.
 
     Judged on the mean error over the last 0.5 s of a 3 s hold (the tip's wander with the
     tracker's noise is part of what is judged; a single sample would judge the noise). The
-    issue's target; the open loop meets it (the test below), the closed loop does not yet.
+    issue's target. Seeds 0-3: 0.04-0.16 mm with the robustness filter (2026-12-25), 0.12-0.32
+    mm without it (its test in test_tip_correction.py; docs/models.md "Closed-loop tip
+    control"). Truth also: the scale fit of the exact model stays at 1 within 1 %.
     """
     goals = _goals()
     profile = _profile(tmp_path, {'stiffness_scale': 1.0})
-    closed = final_mean_errors(run_tip_loop(profile, goals, 3.0, NODE_LIKE), goals)
+    run = run_tip_loop(profile, goals, 3.0, NODE_LIKE)
+    closed = final_mean_errors(run, goals)
     assert max(closed) <= 0.2e-3, closed
+    assert run.fits and all(fit.stiffness == pytest.approx(1.0, rel=0.01) and
+                            fit.load == pytest.approx(1.0, rel=0.01) for fit in run.fits)
 
 
 def test_silent_tracker_and_an_outlier_move_the_tip_by_less_than_their_bounds(tmp_path):

@@ -176,6 +176,9 @@ class GoalSolver:
         if not isinstance(arm, (PlanarArm, TimoshenkoSegment, ExtensorArm)):
             raise ValueError(f'no tip IK for a {type(arm).__name__}')
         self.arm = arm
+        self.model_arm = arm  # the profile's model; ``arm`` is it rescaled (rescale())
+        self.stiffness_scale = 1.0
+        self.load_scale = 1.0
         self.dimensions = goal_dimensions(arm)
         self.tip_force = tuple(float(f) for f in tip_force)
         self.max_pressure = float(max_pressure)
@@ -184,6 +187,30 @@ class GoalSolver:
         self.deadline = deadline
         self.warm_start: np.ndarray | None = None
 
+    @property
+    def solved_force(self) -> tuple:
+        """Return the dead load [N] the solver uses: ``tip_force`` times ``load_scale``."""
+        return tuple(self.load_scale * f for f in self.tip_force)
+
+    def rescale(self, stiffness: float, load: float) -> None:
+        """
+        Solve with the model's E times ``stiffness`` and its dead load times ``load``.
+
+        The planar arm's online fit (:mod:`softarm_ros.ik.scale_fit`); the warm start stays.
+        Raises ValueError for the 3-D robots or a scale that is not finite and > 0 (load >= 0).
+        """
+        from softarm_ros.ik.scale_fit import scaled_arm
+
+        if not isinstance(self.model_arm, PlanarArm):
+            raise ValueError(f'no scale fit for a {type(self.model_arm).__name__}')
+        if not (math.isfinite(stiffness) and stiffness > 0 and math.isfinite(load) and
+                load >= 0):
+            raise ValueError(f'scales must be finite, stiffness > 0 and load >= 0, got '
+                             f'{stiffness!r}, {load!r}')
+        if float(stiffness) != self.stiffness_scale:
+            self.arm = scaled_arm(self.model_arm, float(stiffness))
+        self.stiffness_scale, self.load_scale = float(stiffness), float(load)
+
     def rest_target(self) -> tuple:
         """
         Return the model's tip with no pressure.
@@ -191,7 +218,7 @@ class GoalSolver:
         A reachable target, for warming a solver up.
         """
         if isinstance(self.arm, PlanarArm):
-            return tuple(self.arm.solve([0.0] * self.arm.n_segments, self.tip_force).tip[:2])
+            return tuple(self.arm.solve([0.0] * self.arm.n_segments, self.solved_force).tip[:2])
         return tuple(_forward_tip(self.arm, np.zeros(chamber_count(self.arm))))
 
     def solve(self, target, best_effort: bool = False, local: bool = False,
@@ -216,7 +243,7 @@ class GoalSolver:
         if isinstance(self.arm, PlanarArm):
             # A corrected target is a small move: stay on the current solution branch.
             local = local and self.warm_start is not None
-            result = solve_tip_ik(self.arm, target, tip_force=self.tip_force,
+            result = solve_tip_ik(self.arm, target, tip_force=self.solved_force,
                                   cold_starts=not local,
                                   damping=CORRECTION_DAMPING if local else 0.0,
                                   trust_region=CORRECTION_TRUST_REGION if local else None,
@@ -269,7 +296,7 @@ class GoalSolver:
             return f'pressures {pressures.tolist()} Pa are not within the bounds'
         target = np.asarray(tuple(target)[:self.dimensions], dtype=float)
         if self.dimensions == 2:
-            shape = self.arm.solve(pressures, self.tip_force)
+            shape = self.arm.solve(pressures, self.solved_force)
             if not shape.success:
                 return 'the forward model does not converge at these pressures'
             tip = np.asarray(shape.tip[:2], dtype=float)

@@ -24,6 +24,7 @@ import multiprocessing
 import signal
 
 from softarm_ros.ik.goal import GoalOutcome, GoalSolver
+from softarm_ros.ik.scale_fit import fit_arm_scales, ScaleFit
 from softarm_ros.thread_priority import set_priority
 
 GRACE = 2.0  # s beyond a request's deadline before the child is taken for dead
@@ -32,6 +33,9 @@ GRACE = 2.0  # s beyond a request's deadline before the child is taken for dead
 # the valve path's threads (softarm_ros/thread_priority.py: -10), which must never wait for it.
 SOLVER_NICE = -5
 START_TIMEOUT = 60.0  # s for a new child to import numpy/scipy and answer (a loaded machine)
+# s a scale fit may take (20 samples: 0.13 s idle on the 2-core machine) before the child is
+# taken for dead
+FIT_TIMEOUT = 5.0
 
 
 class SolverDied(RuntimeError):
@@ -40,17 +44,29 @@ class SolverDied(RuntimeError):
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """What a :class:`GoalSolver` is built with (see there); sent to the child."""
+    """
+    What a :class:`GoalSolver` is built with (see there); sent to the child.
+
+    stiffness_scale, load_scale: the model's fitted scales (:meth:`GoalSolver.rescale
+    <softarm_ros.ik.goal.GoalSolver.rescale>`; planar arm), 1 and 1: the profile's model.
+    """
 
     tip_force: tuple[float, float]
     max_pressure: float
     tolerance: float
     ik_tolerance: float
     deadline: float | None
+    stiffness_scale: float = 1.0
+    load_scale: float = 1.0
 
 
 def _serve(conn, arm, settings: SolverSettings) -> None:
-    """Serve in the child: answer ('solve', target, settings) requests until the pipe closes."""
+    """
+    Serve in the child until the pipe closes.
+
+    Requests: ('solve', target, settings, best_effort, local, fresh) and ('fit', samples,
+    tip_force, start) (:func:`~softarm_ros.ik.scale_fit.fit_arm_scales` on the profile's model).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     refused = set_priority(SOLVER_NICE)  # below a raised parent (-10), above a normal one
     # Warm up on a throw-away solver: the first solve's lazy imports happen here, not on a goal.
@@ -66,10 +82,17 @@ def _serve(conn, arm, settings: SolverSettings) -> None:
             return
         if request is None:
             return
-        _, target, new, best_effort, local, fresh = request
-        solver.tip_force, solver.tolerance = new.tip_force, new.tolerance
-        solver.ik_tolerance, solver.deadline = new.ik_tolerance, new.deadline
         try:
+            if request[0] == 'fit':
+                _, samples, tip_force, start = request
+                conn.send(('outcome', fit_arm_scales(arm, tip_force, samples, start)))
+                continue
+            _, target, new, best_effort, local, fresh = request
+            solver.tip_force, solver.tolerance = new.tip_force, new.tolerance
+            solver.ik_tolerance, solver.deadline = new.ik_tolerance, new.deadline
+            if (new.stiffness_scale, new.load_scale) != (solver.stiffness_scale,
+                                                         solver.load_scale):
+                solver.rescale(new.stiffness_scale, new.load_scale)
             conn.send(('outcome', solver.solve(target, best_effort=best_effort, local=local,
                                                fresh=fresh)))
         except Exception as exc:  # noqa: BLE001 - reported to the parent, the child lives on
@@ -119,9 +142,23 @@ class SolverProcess:
         raised) instead of hanging.
         """
         settings = self.settings
-        self._conn.send(('solve', tuple(float(v) for v in target), settings, bool(best_effort),
-                         bool(local), bool(fresh)))
-        wait = (settings.deadline or 600.0) + GRACE
+        return self._ask(('solve', tuple(float(v) for v in target), settings, bool(best_effort),
+                          bool(local), bool(fresh)), (settings.deadline or 600.0) + GRACE)
+
+    def fit(self, samples, start: ScaleFit | None = None) -> ScaleFit:
+        """
+        Return the model's scale fit to ``samples``, computed in the child.
+
+        :func:`~softarm_ros.ik.scale_fit.fit_arm_scales` with the settings' ``tip_force``.
+        Raises :class:`SolverDied` or ``RuntimeError`` as :meth:`solve` does.
+        """
+        samples = [(tuple(float(v) for v in p), tuple(float(v) for v in t)) for p, t in samples]
+        return self._ask(('fit', samples, tuple(self.settings.tip_force), start),
+                         FIT_TIMEOUT + GRACE)
+
+    def _ask(self, request, wait: float):
+        """Send ``request``; return the answer within ``wait`` s, or restart and raise."""
+        self._conn.send(request)
         if not self._conn.poll(wait):
             self._restart()
             raise SolverDied(f'no answer within {wait:.3g} s; solver process restarted')

@@ -27,6 +27,13 @@ a failed solve publishes nothing and is reported on ``/diagnostics`` (WARN for a
 ERROR for an unreachable one or one not solved by the deadline), so the arm keeps its last safe
 setpoint. The executor thread never solves: the node answers its topics and parameters while
 a solve runs.
+
+Closed loop (``closed_loop``, issue 16): ``tip_measurement`` corrects the goal handed to the
+solver (:class:`softarm_ros.control.tip_correction.CorrectedGoal`), and for the planar arm
+(``adapt_model``) each goal that settled leaves a sample -- the pressures in force and the
+measured tip -- from which the solver process fits the model's stiffness and dead-load scales
+(:mod:`softarm_ros.ik.scale_fit`) before the next goal is solved with them (``model_scales`` on
+``/diagnostics``).
 """
 
 from __future__ import annotations
@@ -37,9 +44,15 @@ import threading
 import time
 
 from geometry_msgs.msg import PointStamped
-from softarm_ros.control.tip_correction import BACK_CALCULATE, CorrectedGoal, TipCorrectionParams
+from softarm_ros.control.tip_correction import (
+    BACK_CALCULATE,
+    CorrectedGoal,
+    robustness_filter_for,
+    TipCorrectionParams,
+)
 from softarm_ros.ik.goal import DEFAULT_DEADLINE, validate_goal
 from softarm_ros.ik.process import SOLVER_NICE, SolverDied, SolverProcess, SolverSettings
+from softarm_ros.ik.scale_fit import MAX_SAMPLES
 from softarm_ros.nodes.base import BASE_FRAME, SoftarmNode
 from softarm_ros.nodes.diagnostics import ERROR, OK, WARN
 from softarm_ros.nodes.params import float_list, Param
@@ -123,9 +136,16 @@ class IkNode(SoftarmNode):
                   'or chamber pressure (3-D robots) the solver may use [Pa] (safety limit)',
                   0.0, 1e6, read_only=True),
             Param('closed_loop', False, 'correct goals from tip_measurement while it comes '
-                  '(integral action in task space; off by default: with the model exact it '
-                  'does not yet hold the tip within 0.2 mm, docs/models.md "Closed-loop tip '
+                  '(integral action in task space; off by default: its lockstep figures are '
+                  'met, the real-time ones not all yet, docs/models.md "Closed-loop tip '
                   'control")'),
+            Param('adapt_model', True, "closed loop, planar arm: fit the model's stiffness "
+                  'and dead-load scales to the tips the goals settled at, and solve the next '
+                  'goals with them', read_only=True),
+            Param('robustness_filter', robustness_filter_for(setup.section), 'time constant '
+                  "of the low-pass on the closed loop's model-error estimate (filtered Smith "
+                  'predictor; 0: none; the planar arm 0.3, the 3-D robots 0) [s]', 0.0, 5.0,
+                  read_only=True),
             Param('correction_gain', TipCorrectionParams.gain, 'integral gain of the tip '
                   'correction for an error of fine_band or more [1/s]', 0.01, 50.0,
                   read_only=True),
@@ -179,7 +199,8 @@ class IkNode(SoftarmNode):
             fine_band=self.params['fine_band'],
             max_correction=max(self.params['max_correction'], 1e-9),
             stale_after=self.params['measurement_timeout'],
-            outlier_distance=self.params['outlier_distance']),
+            outlier_distance=self.params['outlier_distance'],
+            robustness_filter=self.params['robustness_filter']),
             timeout=self.params['measurement_timeout'],
             settle_distance=self.params['settle_distance'],
             delay=self.params['tracker_latency'],
@@ -187,6 +208,8 @@ class IkNode(SoftarmNode):
             damping=self.params['actuator_damping'],
             rest_window=self.params['rest_window'], rest_spread=self.params['rest_spread'])
         self._feedback_lock = threading.Lock()
+        self._scale_samples: list = []  # (segment pressures [Pa], settled tip [m]), newest last
+        self._scale_fit = None  # the last ScaleFit
         self._tracking = 'no tip_measurement yet'  # closed-loop state on /diagnostics
         self.create_subscription(PointStamped, 'tip_measurement', self.on_tip_measurement,
                                  SENSOR_QOS)
@@ -323,8 +346,44 @@ class IkNode(SoftarmNode):
         self.diagnostics.set_values(correction=[round(float(c), 6)
                                                 for c in self.feedback.correction])
 
+    def _fit_model_scales(self) -> None:
+        """
+        Learn from the goal that is ending: its settled tip and pressures refit the model.
+
+        Closed loop, planar arm, ``adapt_model``; nothing when the last goal had not settled
+        (still moving, tracker stale) or its pressures are those of the last sample already.
+        """
+        if not (self.params['closed_loop'] and self.params['adapt_model'] and
+                self.dimensions == 2) or self.warm_start is None:
+            return
+        with self._feedback_lock:
+            settled = self.feedback.settled_tip(time.monotonic())
+        pressures = [float(p) for p in self.warm_start]
+        if settled is None or (self._scale_samples and self._scale_samples[-1][0] == pressures):
+            return
+        samples = (self._scale_samples + [(pressures, settled.tolist())])[-MAX_SAMPLES:]
+        try:
+            fit = self.solver.fit(samples, self._scale_fit)
+        except (SolverDied, RuntimeError) as exc:
+            if isinstance(exc, SolverDied):
+                self.diagnostics.count('solver_restarts')
+            self.diagnostics.report(WARN, f'model scale fit failed: {exc}')
+            self.get_logger().warning(f'model scale fit failed: {exc}')
+            return
+        self._scale_samples, self._scale_fit = samples, fit
+        self.solver.settings = dataclasses.replace(
+            self.solver.settings, stiffness_scale=fit.stiffness, load_scale=fit.load)
+        self.diagnostics.count('model_fits')
+        self.diagnostics.set_values(model_scales=[round(fit.stiffness, 4), round(fit.load, 4)],
+                                    model_fit_residual=round(fit.residual, 6),
+                                    model_fit_samples=fit.samples)
+        self.get_logger().info(f'model refitted to {fit.samples} settled goal(s): stiffness x '
+                               f'{fit.stiffness:.4f}, dead load x {fit.load:.4f} (largest misfit '
+                               f'{fit.residual * 1e3:.2f} mm)')
+
     def _solve(self, goal) -> None:
         """Solve a new goal as it is (its correction starts from zero); publish or report."""
+        self._fit_model_scales()  # the goal that is ending settled: learn from it first
         started = time.monotonic()
         try:
             # Closed loop: solved without the warm start, so the bending branch a new goal

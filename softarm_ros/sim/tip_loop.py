@@ -20,9 +20,16 @@ from typing import Any, Mapping
 
 import numpy as np
 from softarm_ros.control.pressure import PressureController, PressureControllerParams
-from softarm_ros.control.tip_correction import BACK_CALCULATE, CorrectedGoal, TipCorrectionParams
+from softarm_ros.control.tip_correction import (
+    BACK_CALCULATE,
+    CorrectedGoal,
+    robustness_filter_for,
+    TipCorrectionParams,
+)
 from softarm_ros.hardware.board import hardware_limits
 from softarm_ros.ik.goal import GoalSolver
+from softarm_ros.ik.scale_fit import fit_arm_scales, MAX_SAMPLES
+from softarm_ros.models.discretized import PlanarArm
 from softarm_ros.sim.bench import build_bench, tip_goal_setup
 from softarm_ros.sim.truth import SimulatedTracker, truth_params
 
@@ -50,6 +57,8 @@ class TipLoopSettings:
     actuator_time_constant: float = CorrectedGoal.TIME_CONSTANT
     actuator_damping: float = CorrectedGoal.DAMPING
     outlier_distance: float = TipCorrectionParams.outlier_distance
+    robustness_filter: float | None = None  # s; None: the robot's (robustness_filter_for)
+    adapt_model: bool = True
     measurement_timeout: float = TipCorrectionParams.stale_after
     tolerance: float = 1e-3
     fresh_goals: bool = True
@@ -61,13 +70,15 @@ class TipLoopRun:
     """
     What one run did, a sample per simulation step.
 
-    t (T,) [s], true tip (T, D) [m], goal index (T,), correction (T, D) [m].
+    t (T,) [s], true tip (T, D) [m], goal index (T,), correction (T, D) [m]; fits: the model's
+    scale fits (:class:`~softarm_ros.ik.scale_fit.ScaleFit`), one per settled goal.
     """
 
     t: list = field(default_factory=list)
     tip: list = field(default_factory=list)
     goal: list = field(default_factory=list)
     correction: list = field(default_factory=list)
+    fits: list = field(default_factory=list)
 
     def arrays(self):
         return (np.asarray(self.t), np.asarray(self.tip), np.asarray(self.goal),
@@ -103,7 +114,9 @@ def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
     feedback = CorrectedGoal(dims, TipCorrectionParams(
         gain=settings.correction_gain, fine_gain=settings.fine_gain,
         fine_band=settings.fine_band, max_correction=max(settings.max_correction, 1e-9),
-        stale_after=settings.measurement_timeout, outlier_distance=settings.outlier_distance),
+        stale_after=settings.measurement_timeout, outlier_distance=settings.outlier_distance,
+        robustness_filter=robustness_filter_for(setup.section)
+        if settings.robustness_filter is None else settings.robustness_filter),
         timeout=settings.measurement_timeout, settle_distance=settings.settle_distance,
         delay=settings.tracker_latency, time_constant=settings.actuator_time_constant,
         damping=settings.actuator_damping, rest_window=settings.rest_window,
@@ -130,8 +143,18 @@ def run_tip_loop(profile: Mapping[str, Any], goals, hold: float,
         return (t + settings.solve_time, solver.solve(target, best_effort=True, local=True),
                 target)
 
+    adapt = settings.closed_loop and settings.adapt_model and isinstance(setup.model, PlanarArm)
+    samples: list = []  # (segment pressures [Pa], settled tip [m]), as ik_node keeps them
     for k, goal in enumerate(np.asarray(goals, dtype=float)):
         inflight = waiting = None
+        settled = feedback.settled_tip(t) if adapt else None
+        if settled is not None and solver.warm_start is not None:
+            # As ik_node does before a new goal: the last one's settled tip is a sample.
+            samples = (samples + [(solver.warm_start.copy(), settled)])[-MAX_SAMPLES:]
+            fit = fit_arm_scales(setup.model, setup.tip_force, samples,
+                                 start=run.fits[-1] if run.fits else None)
+            solver.rescale(fit.stiffness, fit.load)
+            run.fits.append(fit)
         outcome = solver.solve(goal, fresh=settings.closed_loop and settings.fresh_goals)
         if outcome.setpoint is not None:
             publish(outcome, goal, goal)
