@@ -444,3 +444,38 @@ def test_settled_tip_is_the_mean_of_the_last_half_second_once_the_goal_has_settl
     fb.commanded([0.12, 0.0], [0.12, 0.0], [0.12, 0.0], wall=1.5)  # a new goal: moving
     fb.measure(centre, 1.52, 1.52)
     assert fb.settled_tip(1.52) is None
+
+
+@pytest.mark.parametrize('latency', [0, 5])
+def test_the_filters_model_error_is_taken_against_the_setpoint_in_force(latency):
+    """
+    The setpoint in force lags the correction (the solve's latency, ``latency`` samples at 60 Hz).
+
+    Truth: the model error the tip carries (1 mm, 0.5 mm), removed exactly either way. Told the
+    model's tip for the setpoint in force, the estimate of the model error is that constant
+    itself, so the correction approaches it as the first-order loop c' = -k (c + F d) does,
+    without overshoot, latency or not; taking the setpoint for goal + correction counts the
+    latency's lag as model error, and with 83 ms of latency the correction overshoots (0.07 mm).
+    """
+    delta, goal, gain = np.array([1e-3, -5e-4]), np.array([0.1, 0.0]), 5.0
+
+    def loop(told: bool):
+        corrector = TipCorrector(2, TipCorrectionParams(gain=gain, fine_gain=gain,
+                                                        robustness_filter=0.3))
+        commanded = [goal.copy()] * (latency + 1)
+        worst = 0.0
+        for k in range(600):
+            in_force = commanded[-latency - 1]
+            corrector.update(goal, in_force + delta, k / 60.0, pending=np.zeros(2),
+                             commanded=in_force if told else None)
+            commanded.append(goal + corrector.correction)
+            worst = max(worst, float((-corrector.correction[0]) - delta[0]))
+        return corrector.correction, worst
+
+    told, told_overshoot = loop(True)
+    assumed, assumed_overshoot = loop(False)
+    np.testing.assert_allclose(told, -delta, atol=1e-7)
+    np.testing.assert_allclose(assumed, -delta, atol=1e-7)
+    assert told_overshoot <= 1e-12
+    if latency:
+        assert assumed_overshoot > 0.05e-3

@@ -148,13 +148,15 @@ class TipCorrector:
         return self.last_time is None or now - self.last_time > self.params.stale_after
 
     def update(self, goal, measured, now: float, saturated: bool = False, pending=None,
-               integrate: bool = True) -> bool:
+               integrate: bool = True, commanded=None) -> bool:
         """
         Take one tip measurement [m] at time ``now`` [s]; True if it was accepted.
 
         saturated: the last corrected target could not be met by the IK (anti-windup);
         pending: the model's tip move still to come [m] (see the module doc; ``None``: none);
-        integrate: False to take the measurement as the new reference only (the gate).
+        integrate: False to take the measurement as the new reference only (the gate);
+        commanded: the model's tip for the setpoint in force [m] (the robustness filter's
+        model error; ``None``: taken as goal + correction).
         """
         g = self._vector(goal, 'goal')
         m = self._vector(measured, 'measured')
@@ -180,8 +182,14 @@ class TipCorrector:
             error = g - m if pending is None else g - m - self._vector(pending, 'pending')
             if p.robustness_filter > 0:
                 # The robustness filter (module doc): error = -c - d, with d low-passed; the
-                # first integrated sample starts the filter (the gate just opened).
-                model_error = -(error + self.correction)
+                # first integrated sample starts the filter (the gate just opened). d against
+                # the model's tip for the setpoint in force when the caller knows it: g + c
+                # runs ahead of it by the correction integrated since the last re-solve (up to
+                # resolve_step) and by the solve's latency, which d would take for model error.
+                y_cmd = g + self.correction if commanded is None else \
+                    self._vector(commanded, 'commanded')
+                model_error = m - y_cmd + (0.0 if pending is None else
+                                           self._vector(pending, 'pending'))
                 if self._model_error is None:
                     self._model_error = model_error
                 else:
@@ -388,7 +396,8 @@ class CorrectedGoal:
         self.settling = self.settling and (
             float(np.linalg.norm(self.pending)) > self.settle_distance or not self._at_rest())
         if not self.corrector.update(self.goal, point, stamp, saturated=self.saturated,
-                                     pending=self.pending, integrate=not self.settling):
+                                     pending=self.pending, integrate=not self.settling,
+                                     commanded=self._commanded):
             return None
         self._accepted.append((float(stamp), self.corrector.last_accepted))
         while self._accepted and self._accepted[0][0] < float(stamp) - self.SETTLED_WINDOW:
