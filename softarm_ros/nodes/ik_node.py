@@ -268,7 +268,7 @@ class IkNode(SoftarmNode):
             return
         with self._feedback_lock:
             rejected = self.feedback.corrector.rejected
-            target = self.feedback.measure(point, stamp, time.monotonic())
+            target = self.feedback.measure(point, stamp, self._loop_clock())
             outlier = self.feedback.corrector.rejected > rejected
         if outlier:
             self.diagnostics.count('outlier_measurements')
@@ -277,11 +277,22 @@ class IkNode(SoftarmNode):
             goal = tuple(self.feedback.goal.tolist())
             self._mailbox.put(('correction', goal, tuple(target.tolist())))
 
+    def _loop_clock(self) -> float:
+        """
+        Return the closed loop's clock [s] (its predictions, staleness and settled tips).
+
+        ROS time under ``use_sim_time`` (a simulation's ``/clock``: in lockstep the arm moves
+        in simulated time, which the wall clock does not follow), else the monotonic clock.
+        """
+        if self.get_parameter('use_sim_time').value:
+            return self.get_clock().now().nanoseconds * 1e-9
+        return time.monotonic()
+
     def _check_tracker(self) -> None:
         """Fall back to open loop, with WARN, when the tracker falls silent."""
         if not self.params['closed_loop']:
             self._set_tracking('off')
-        elif self.feedback.last_wall is not None and self.feedback.stale(time.monotonic()):
+        elif self.feedback.last_wall is not None and self.feedback.stale(self._loop_clock()):
             self._set_tracking('stale')
 
     def _set_tracking(self, state: str) -> None:
@@ -332,7 +343,7 @@ class IkNode(SoftarmNode):
                 return
             tip = outcome.result.tip[:self.dimensions]
             self.feedback.commanded(goal[:self.dimensions], target[:self.dimensions], tip,
-                                    time.monotonic())
+                                    self._loop_clock())
             if outcome.result.error > BACK_CALCULATE:
                 # Not all of the target met (a pressure bound, the trust region, a damped step
                 # short of it): the correction becomes what the model reached (anti-windup).
@@ -357,7 +368,7 @@ class IkNode(SoftarmNode):
                 self.dimensions == 2) or self.warm_start is None:
             return
         with self._feedback_lock:
-            settled = self.feedback.settled_tip(time.monotonic())
+            settled = self.feedback.settled_tip(self._loop_clock())
         pressures = [float(p) for p in self.warm_start]
         if settled is None or (self._scale_samples and self._scale_samples[-1][0] == pressures):
             return
@@ -409,7 +420,7 @@ class IkNode(SoftarmNode):
         self.last_setpoint = outcome.setpoint
         with self._feedback_lock:
             self.feedback.commanded(goal[:self.dimensions], goal[:self.dimensions],
-                                    result.tip[:self.dimensions], time.monotonic())
+                                    result.tip[:self.dimensions], self._loop_clock())
         self.setpoint_pub.publish(Float64MultiArray(data=outcome.setpoint))
         self.diagnostics.count('goals_accepted')
         self.diagnostics.report(OK, 'goal accepted', last_goal=list(goal),

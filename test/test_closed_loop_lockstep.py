@@ -1,0 +1,127 @@
+"""
+Closed-loop tip control on real nodes in lockstep simulated time (issue 16's arm rows).
+
+sim_hardware_node (lockstep: it advances only when the pressure controller has answered; its
+simulated tracker on), pressure_controller_node and ik_node (``closed_loop``, and
+``use_sim_time``: its loop's predictions, staleness and settled tips follow ``/clock``) in one
+process on loopback, with a profile whose ``truth`` section makes the simulated arm 15 % stiffer
+with a 20 % heavier dead load than the model, or leaves it the model. The seven demo goals.
+Judged in simulated time, on the stamps of ``sim/tip_truth``.
+
+Truths: the true tip (``sim/tip_truth``, the simulator's own arm); the truth section's own
+scales for the model fit ``ik_node`` reports.
+
+Machine condition: any. The simulation waits for the pressure loop, so a loaded machine slows
+it instead of changing it; the one thing not in lockstep is ik_node's correction solve (20-60
+ms of wall time on the idle 2-core machine, at ``time_scale`` 1 as much simulated time; the
+ROS-free lockstep loop, sim/tip_loop.py, takes 30 ms).
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from ros_harness import RosHarness, sim_time, wait_until
+from softarm_ros.demos.arm_model import demo_targets
+from softarm_ros.demos.closed_loop import MISMATCH, write_profile_with_truth
+from softarm_ros.models.discretized import arm_operating_point, PlanarArm
+from softarm_ros.nodes.diagnostics import key_values
+from softarm_ros.nodes.ik_node import IkNode
+from softarm_ros.nodes.messages import stamp_seconds
+from softarm_ros.nodes.pressure_controller_node import PressureControllerNode
+from softarm_ros.nodes.sim_hardware_node import SimHardwareNode
+from softarm_ros.profile import load_profile, section
+
+pytestmark = [pytest.mark.slow]
+
+REACHED = 0.5e-3  # m
+WALL_TIMEOUT = 120.0  # s per wait: generous for a loaded 2-core machine
+
+
+def _goals():
+    arm = section(load_profile('two_segment_arm'), 'arm')
+    return [tuple(map(float, g)) for g in demo_targets(PlanarArm.from_dict(arm),
+                                                       arm_operating_point(arm)[0])]
+
+
+def _run(tmp_path, truth, hold):
+    """
+    Send the seven goals for ``hold`` simulated s each.
+
+    Returns per goal (seconds since it was sent, true-tip errors [m]) and ik_node's last
+    /diagnostics key/values.
+    """
+    profile = str(write_profile_with_truth(load_profile('two_segment_arm'),
+                                           tmp_path / 'arm.yaml', truth)['_path'])
+    ros = RosHarness()
+    try:
+        ros.add(SimHardwareNode, profile=profile, lockstep=True, time_scale=1.0,
+                lockstep_timeout=2.0, watchdog=30.0)
+        ros.add(PressureControllerNode, profile=profile, sensor_timeout=30.0)
+        ik = ros.add(IkNode, profile=profile, closed_loop=True)
+        ik.set_parameters([Parameter('use_sim_time', value=True)])
+        truth_rec = ros.record_sensor('sim/tip_truth', PoseStamped)
+        diagnostics = ros.record('/diagnostics', DiagnosticArray)
+        ros.wait_for_subscribers('tip_goal', PointStamped)
+        wait_until(lambda: len(truth_rec) > 30, WALL_TIMEOUT, 'the stack to run')
+        windows = []
+        for goal in _goals():
+            msg = PointStamped()
+            msg.header.frame_id = 'softarm_base'
+            msg.point.x, msg.point.y = goal
+            start = sim_time(truth_rec)
+            ros.publish('tip_goal', msg)
+            wait_until(lambda start=start: sim_time(truth_rec) >= start + hold, WALL_TIMEOUT,
+                       f'{hold} s of simulated time')
+            windows.append((goal, start))
+        counts = [key_values(s) for m in diagnostics.messages() for s in m.status
+                  if s.name.endswith('ik_node')]
+    finally:
+        ros.shutdown()
+    tips = [(stamp_seconds(m.header.stamp), m.pose.position.x, m.pose.position.y)
+            for m in truth_rec.messages()]
+    runs = []
+    for goal, start in windows:
+        sel = [(t - start, float(np.hypot(x - goal[0], y - goal[1])))
+               for t, x, y in tips if start <= t <= start + hold]
+        runs.append((np.array([t for t, _ in sel]), np.array([e for _, e in sel])))
+    return runs, counts[-1]
+
+
+def _settled_after(times, errors, bound) -> float:
+    outside = np.flatnonzero(errors > bound)
+    if not outside.size:
+        return 0.0
+    return float(times[outside[-1] + 1]) if outside[-1] + 1 < len(times) else float('inf')
+
+
+@pytest.mark.timeout(400)
+def test_mismatched_arm_every_goal_within_half_a_millimetre_in_3_s_and_the_fit_learns(tmp_path):
+    """
+    E +15 %, dead load +20 %: every goal within 0.5 mm for good within 3 s (the issue's row).
+
+    And the model scales ik_node fitted from the settled goals are the truth's within 2 %.
+    """
+    runs, values = _run(tmp_path, MISMATCH, hold=5.0)
+    settle = [_settled_after(t, e, REACHED) for t, e in runs]
+    final = [float(e[-1]) for _, e in runs]
+    print(f'\nlockstep nodes, mismatched arm: final {np.round(np.array(final) * 1e3, 3)} mm, '
+          f'within 0.5 mm after {np.round(settle, 2)} s, model_scales {values["model_scales"]}')
+    assert max(final) <= REACHED, final
+    assert max(settle) <= 3.0, settle
+    scales = [float(v) for v in values['model_scales'].strip('[]').split(',')]
+    np.testing.assert_allclose(scales, [MISMATCH['stiffness_scale'], MISMATCH['load_scale']],
+                               rtol=0.02)
+
+
+@pytest.mark.timeout(300)
+def test_truth_is_the_model_every_goal_within_0_2_mm(tmp_path):
+    """Truth = model: the mean error over each goal's last 0.5 s of 3 s within 0.2 mm."""
+    runs, _ = _run(tmp_path, {'stiffness_scale': 1.0}, hold=3.0)
+    means = [float(np.mean(e[t >= t[-1] - 0.5])) for t, e in runs]
+    print(f'\nlockstep nodes, truth = model: mean error over the last 0.5 s '
+          f'{np.round(np.array(means) * 1e3, 3)} mm')
+    assert max(means) <= 0.2e-3, means
