@@ -1,12 +1,13 @@
 """
-Closed-loop tip control on real nodes in lockstep simulated time (issue 16's arm rows).
+Closed-loop tip control on real nodes in lockstep simulated time (issue 16's rows).
 
 sim_hardware_node (lockstep: it advances only when the pressure controller has answered; its
 simulated tracker on), pressure_controller_node and ik_node (``closed_loop``, and
 ``use_sim_time``: its loop's predictions, staleness and settled tips follow ``/clock``) in one
 process on loopback, with a profile whose ``truth`` section makes the simulated arm 15 % stiffer
-with a 20 % heavier dead load than the model, or leaves it the model. The seven demo goals.
-Judged in simulated time, on the stamps of ``sim/tip_truth``.
+with a 20 % heavier dead load than the model, or leaves it the model (the seven demo goals);
+and the Timoshenko segment and the extensor arm 15 % stiffer (three 3-D goals each). Judged in
+simulated time, on the stamps of ``sim/tip_truth``.
 
 Truths: the true tip (``sim/tip_truth``, the simulator's own arm); the truth section's own
 scales for the model fit ``ik_node`` reports.
@@ -47,15 +48,15 @@ def _goals():
                                                        arm_operating_point(arm)[0])]
 
 
-def _run(tmp_path, truth, hold):
+def _run(tmp_path, truth, hold, robot='two_segment_arm', goals=None):
     """
-    Send the seven goals for ``hold`` simulated s each.
+    Send ``goals`` (default: the arm's seven demo goals) for ``hold`` simulated s each.
 
     Returns per goal (seconds since it was sent, true-tip errors [m]) and ik_node's last
     /diagnostics key/values.
     """
-    profile = str(write_profile_with_truth(load_profile('two_segment_arm'),
-                                           tmp_path / 'arm.yaml', truth)['_path'])
+    profile = str(write_profile_with_truth(load_profile(robot), tmp_path / f'{robot}.yaml',
+                                           truth)['_path'])
     ros = RosHarness()
     try:
         ros.add(SimHardwareNode, profile=profile, lockstep=True, time_scale=1.0,
@@ -68,10 +69,11 @@ def _run(tmp_path, truth, hold):
         ros.wait_for_subscribers('tip_goal', PointStamped)
         wait_until(lambda: len(truth_rec) > 30, WALL_TIMEOUT, 'the stack to run')
         windows = []
-        for goal in _goals():
+        for goal in goals or _goals():
             msg = PointStamped()
             msg.header.frame_id = 'softarm_base'
-            msg.point.x, msg.point.y = goal
+            msg.point.x, msg.point.y = goal[:2]
+            msg.point.z = float(goal[2]) if len(goal) > 2 else 0.0
             start = sim_time(truth_rec)
             ros.publish('tip_goal', msg)
             wait_until(lambda start=start: sim_time(truth_rec) >= start + hold, WALL_TIMEOUT,
@@ -81,12 +83,13 @@ def _run(tmp_path, truth, hold):
                   if s.name.endswith('ik_node')]
     finally:
         ros.shutdown()
-    tips = [(stamp_seconds(m.header.stamp), m.pose.position.x, m.pose.position.y)
+    tips = [(stamp_seconds(m.header.stamp),
+             np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z]))
             for m in truth_rec.messages()]
     runs = []
     for goal, start in windows:
-        sel = [(t - start, float(np.hypot(x - goal[0], y - goal[1])))
-               for t, x, y in tips if start <= t <= start + hold]
+        sel = [(t - start, float(np.linalg.norm(p[:len(goal)] - np.asarray(goal))))
+               for t, p in tips if start <= t <= start + hold]
         runs.append((np.array([t for t, _ in sel]), np.array([e for _, e in sel])))
     return runs, counts[-1]
 
@@ -125,3 +128,31 @@ def test_truth_is_the_model_every_goal_within_0_2_mm(tmp_path):
     print(f'\nlockstep nodes, truth = model: mean error over the last 0.5 s '
           f'{np.round(np.array(means) * 1e3, 3)} mm')
     assert max(means) <= 0.2e-3, means
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize('robot,stiffness', [('timoshenko_segment', 1.15),
+                                             ('timoshenko_segment', 1.0),
+                                             ('extensor_arm', 1.15),
+                                             ('extensor_arm', 1.0)])
+def test_3d_robots_closed_loop_within_half_a_millimetre(tmp_path, robot, stiffness):
+    """
+    The segment (E and G x 1.15) and the extensor arm (muscles x 1.15), or their models.
+
+    Three 3-D goals (the model's FK of fixed chamber pressures, as test_closed_loop.py sends
+    them), 4 s each. Every goal ends within 0.5 mm (the issue's rows); the stiffer segment is
+    within it for good after 3 s at most (its row). The stiffer extensor arm closes ten times
+    the segment's miss and has no 3 s row: 2.3-3.6 s measured here, idle and beside two
+    burners, as its real-time test (2.8-3.1 s).
+    """
+    from test_closed_loop import _chamber_robot_goals
+
+    goals = [tuple(float(v) for v in g) for g in _chamber_robot_goals(robot)]
+    runs, _ = _run(tmp_path, {'stiffness_scale': stiffness}, 4.0, robot, goals)
+    settle = [_settled_after(t, e, REACHED) for t, e in runs]
+    final = [float(e[-1]) for _, e in runs]
+    print(f'\nlockstep nodes, {robot} x{stiffness}: final {np.round(np.array(final) * 1e3, 3)} '
+          f'mm, within 0.5 mm after {np.round(settle, 2)} s')
+    assert max(final) <= REACHED, final
+    if robot == 'timoshenko_segment' and stiffness > 1.0:
+        assert max(settle) <= 3.0, settle
