@@ -48,12 +48,13 @@ def _goals():
                                                        arm_operating_point(arm)[0])]
 
 
-def _run(tmp_path, truth, hold, robot='two_segment_arm', goals=None):
+def _run(tmp_path, truth, hold, robot='two_segment_arm', goals=None, switch_off=False):
     """
     Send ``goals`` (default: the arm's seven demo goals) for ``hold`` simulated s each.
 
     Returns per goal (seconds since it was sent, true-tip errors [m]) and ik_node's last
-    /diagnostics key/values.
+    /diagnostics key/values; ``switch_off``: then ``closed_loop`` is switched off, and the
+    values also carry the solver's scales after that (``scales_after_off``).
     """
     profile = str(write_profile_with_truth(load_profile(robot), tmp_path / f'{robot}.yaml',
                                            truth)['_path'])
@@ -81,6 +82,10 @@ def _run(tmp_path, truth, hold, robot='two_segment_arm', goals=None):
             windows.append((goal, start))
         counts = [key_values(s) for m in diagnostics.messages() for s in m.status
                   if s.name.endswith('ik_node')]
+        if switch_off:
+            ik.set_parameters([Parameter('closed_loop', value=False)])
+            counts[-1]['scales_after_off'] = (ik.solver.settings.stiffness_scale,
+                                              ik.solver.settings.load_scale)
     finally:
         ros.shutdown()
     tips = [(stamp_seconds(m.header.stamp),
@@ -106,9 +111,10 @@ def test_mismatched_arm_every_goal_within_half_a_millimetre_in_3_s_and_the_fit_l
     """
     E +15 %, dead load +20 %: every goal within 0.5 mm for good within 3 s (the issue's row).
 
-    And the model scales ik_node fitted from the settled goals are the truth's within 2 %.
+    And the model scales ik_node fitted from the settled goals are the truth's within 2 %;
+    switching the closed loop off forgets them (the open loop is the profile's model).
     """
-    runs, values = _run(tmp_path, MISMATCH, hold=5.0)
+    runs, values = _run(tmp_path, MISMATCH, hold=5.0, switch_off=True)
     settle = [_settled_after(t, e, REACHED) for t, e in runs]
     final = [float(e[-1]) for _, e in runs]
     print(f'\nlockstep nodes, mismatched arm: final {np.round(np.array(final) * 1e3, 3)} mm, '
@@ -118,6 +124,7 @@ def test_mismatched_arm_every_goal_within_half_a_millimetre_in_3_s_and_the_fit_l
     scales = [float(v) for v in values['model_scales'].strip('[]').split(',')]
     np.testing.assert_allclose(scales, [MISMATCH['stiffness_scale'], MISMATCH['load_scale']],
                                rtol=0.02)
+    assert values['scales_after_off'] == (1.0, 1.0)
 
 
 @pytest.mark.timeout(300)

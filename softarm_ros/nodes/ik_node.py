@@ -223,13 +223,21 @@ class IkNode(SoftarmNode):
         """
         Accept new frame/workspace/tolerance/load/deadline values (validated already).
 
-        The solver takes them from its next goal on.
+        The solver takes them from its next goal on. ``closed_loop`` switched off also forgets
+        the model's fitted scales: the open loop is the profile's model, as a user comparing
+        the two expects.
         """
         self.params.update(changes)
         self.solver.settings = dataclasses.replace(
             self.solver.settings, tip_force=tuple(self.params['tip_force']),
             tolerance=self.params['tolerance'], ik_tolerance=self.params['ik_tolerance'],
             deadline=self.params['deadline'])
+        if changes.get('closed_loop') is False and self._scale_fit is not None:
+            self._scale_samples, self._scale_fit = [], None
+            self.solver.settings = dataclasses.replace(self.solver.settings,
+                                                       stiffness_scale=1.0, load_scale=1.0)
+            self.diagnostics.set_values(model_scales=[1.0, 1.0], model_fit_samples=0)
+            self.get_logger().info("closed loop off: the model's fitted scales forgotten")
 
     def on_goal(self, msg: PointStamped) -> None:
         """Validate and hand to the solver thread -- or report why not. Never solves."""
@@ -381,6 +389,8 @@ class IkNode(SoftarmNode):
             self.diagnostics.report(WARN, f'model scale fit failed: {exc}')
             self.get_logger().warning(f'model scale fit failed: {exc}')
             return
+        if not self.params['closed_loop']:
+            return  # switched off while the fit ran: the profile's model stays
         self._scale_samples, self._scale_fit = samples, fit
         self.solver.settings = dataclasses.replace(
             self.solver.settings, stiffness_scale=fit.stiffness, load_scale=fit.load)
