@@ -41,7 +41,7 @@ def test_mismatched_arm_near_goals_within_half_a_millimetre_in_3_s(tmp_path):
 
     Closed loop, every goal ends within 0.5 mm of the true tip, and is within it for good after
     3 s at most: the issue's row. With the model's scale fit and the robustness filter
-    (2026-12-25): seeds 0-3, 1.1-2.0 s; before them 1.9-2.9 s (``softarm bench --only
+    (2026-12-25): seeds 0-3, 1.1-1.9 s; before them 1.9-2.9 s (``softarm bench --only
     tip_loop``). Truth also: the fit learnt the truth's own scales (1.15, 1.2) within 1 %.
     """
     goals = _goals()
@@ -63,7 +63,7 @@ def test_truth_is_the_model_closed_loop_keeps_the_tip_within_0_2_mm(tmp_path):
 
     Judged on the mean error over the last 0.5 s of a 3 s hold (the tip's wander with the
     tracker's noise is part of what is judged; a single sample would judge the noise). The
-    issue's target. Seeds 0-3: 0.04-0.16 mm with the robustness filter (2026-12-25), 0.12-0.32
+    issue's target. Seeds 0-3: 0.07-0.14 mm with the robustness filter (2026-12-25), 0.12-0.32
     mm without it (its test in test_tip_correction.py; docs/models.md "Closed-loop tip
     control"). Truth also: the scale fit of the exact model stays at 1 within 1 %.
     """

@@ -6,7 +6,8 @@ answered 30 ms later), the seven demo goals, for two simulated arms: the profile
 of the closed-loop demo (E +15 %, dead load +20 %) and truth = model. Per case and goal, over
 the seeds: the worst true-tip error at the end of the hold, the worst time after which the tip
 stays within 0.5 mm, and the worst mean error over the last 0.5 s of a 3 s hold. The open loop
-of the same runs is the baseline. Seeded and machine-independent: the figures are the same on
+of the same runs is the baseline; the closed loop without its model scale fit, and without its
+robustness filter, show what each does. Seeded and machine-independent: the figures are the same on
 any machine, so this measures the controller, not the processor.
 """
 
@@ -42,8 +43,11 @@ def measure(seeds) -> list[dict]:
     base = load_profile('two_segment_arm')
     arm = section(base, 'arm')
     goals = demo_targets(PlanarArm.from_dict(arm), arm_operating_point(arm)[0])
-    loops = {'open': TipLoopSettings(closed_loop=False),
-             'closed': TipLoopSettings(solve_time=0.03)}
+    loops = {'open loop': TipLoopSettings(closed_loop=False),
+             'closed loop': TipLoopSettings(solve_time=0.03),
+             'closed loop, no scale fit': TipLoopSettings(solve_time=0.03, adapt_model=False),
+             'closed loop, no robustness filter': TipLoopSettings(solve_time=0.03,
+                                                                  robustness_filter=0.0)}
     rows = []
     with tempfile.TemporaryDirectory(prefix='softarm_tip_loop_') as tmp:
         mismatched = write_profile_with_truth(base, Path(tmp) / 'mismatch.yaml', MISMATCH)
@@ -58,15 +62,16 @@ def measure(seeds) -> list[dict]:
                 means.append(final_mean_errors(run_tip_loop(same, goals, SAME_HOLD, settings,
                                                             seed=seed), goals))
             finals, times, means = np.array(finals), np.array(times), np.array(means)
-            rows.append({'case': f'E +15 %, load +20 %, {mode} loop', 'seeds': len(seeds),
+            rows.append({'case': f'E +15 %, load +20 %, {mode}', 'seeds': len(seeds),
                          'final_error_mm': _per_goal(finals.max(axis=0) * 1e3),
                          'within_0.5mm_after_s': _per_goal(times.max(axis=0)),
                          'goals_over_3s': int((times > 3.0).sum())})
-            rows.append({'case': f'truth = model, {mode} loop', 'seeds': len(seeds),
+            rows.append({'case': f'truth = model, {mode}', 'seeds': len(seeds),
                          'mean_error_last_0.5s_mm': _per_goal(means.max(axis=0) * 1e3),
                          'worst_mm': round(float(means.max()) * 1e3, 3)})
-    open_same, closed_same = rows[1]['worst_mm'], rows[3]['worst_mm']
-    rows[3]['ratio_to_open'] = round(closed_same / open_same, 2) if open_same else math.nan
+    open_same = rows[1]['worst_mm']
+    for row in rows[3::2]:  # every closed loop's truth = model row against the open loop's
+        row['ratio_to_open'] = round(row['worst_mm'] / open_same, 2) if open_same else math.nan
     return rows
 
 

@@ -10,7 +10,7 @@ whose model is wrong by a stiffness and a load is better served by learning them
 goal has settled, the pressures in force and the measured tip become a sample, and the two
 scales that make the model's forward kinematics meet every sample are fitted by least squares.
 The IK then solves with the fitted model, so the next goals start where the true arm is and the
-integral only trims (lockstep: every goal within 0.5 mm in 1.9 s at most, seeds 0-3;
+integral only trims (lockstep: every goal within 0.5 mm in 1.93 s at most, seeds 0-3;
 docs/models.md "Closed-loop tip control").
 
 What is fitted: ``E -> stiffness * E`` for every segment and the dead load ``F -> load * F``
