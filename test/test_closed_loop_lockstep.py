@@ -6,8 +6,9 @@ simulated tracker on), pressure_controller_node and ik_node (``closed_loop``, an
 ``use_sim_time``: its loop's predictions, staleness and settled tips follow ``/clock``) in one
 process on loopback, with a profile whose ``truth`` section makes the simulated arm 15 % stiffer
 with a 20 % heavier dead load than the model, or leaves it the model (the seven demo goals);
-and the Timoshenko segment and the extensor arm 15 % stiffer (three 3-D goals each). Judged in
-simulated time, on the stamps of ``sim/tip_truth``.
+and the Timoshenko segment and the extensor arm 15 % stiffer or their models (three 3-D goals
+each); and the tracker silent for 1 s, then one 20 mm outlier. Judged in simulated time, on the
+stamps of ``sim/tip_truth``.
 
 Truths: the true tip (``sim/tip_truth``, the simulator's own arm); the truth section's own
 scales for the model fit ``ik_node`` reports.
@@ -20,7 +21,7 @@ ROS-free lockstep loop, sim/tip_loop.py, takes 30 ms).
 
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
 import pytest
@@ -48,20 +49,22 @@ def _goals():
                                                        arm_operating_point(arm)[0])]
 
 
-def _run(tmp_path, truth, hold, robot='two_segment_arm', goals=None, switch_off=False):
+def _run(tmp_path, truth, hold, robot='two_segment_arm', goals=None, then=None):
     """
     Send ``goals`` (default: the arm's seven demo goals) for ``hold`` simulated s each.
 
-    Returns per goal (seconds since it was sent, true-tip errors [m]) and ik_node's last
-    /diagnostics key/values; ``switch_off``: then ``closed_loop`` is switched off, and the
-    values also carry the solver's scales after that (``scales_after_off``).
+    ``then(ros, sim, ik, truth_rec)``, if given, runs after the goals, the stack still up; what
+    it returns is in the result's ``then``. Returns a dict: ``runs`` (per goal, seconds since
+    it was sent and true-tip errors [m]), ``values`` (ik_node's last /diagnostics key/values),
+    ``tips`` ((simulated time [s], true tip (3,) [m]) throughout) and ``statuses`` (ik_node's
+    /diagnostics: (stamp [s], level, message) each).
     """
     profile = str(write_profile_with_truth(load_profile(robot), tmp_path / f'{robot}.yaml',
                                            truth)['_path'])
     ros = RosHarness()
     try:
-        ros.add(SimHardwareNode, profile=profile, lockstep=True, time_scale=1.0,
-                lockstep_timeout=2.0, watchdog=30.0)
+        sim = ros.add(SimHardwareNode, profile=profile, lockstep=True, time_scale=1.0,
+                      lockstep_timeout=2.0, watchdog=30.0)
         ros.add(PressureControllerNode, profile=profile, sensor_timeout=30.0)
         ik = ros.add(IkNode, profile=profile, closed_loop=True)
         ik.set_parameters([Parameter('use_sim_time', value=True)])
@@ -80,23 +83,21 @@ def _run(tmp_path, truth, hold, robot='two_segment_arm', goals=None, switch_off=
             wait_until(lambda start=start: sim_time(truth_rec) >= start + hold, WALL_TIMEOUT,
                        f'{hold} s of simulated time')
             windows.append((goal, start))
-        counts = [key_values(s) for m in diagnostics.messages() for s in m.status
-                  if s.name.endswith('ik_node')]
-        if switch_off:
-            ik.set_parameters([Parameter('closed_loop', value=False)])
-            counts[-1]['scales_after_off'] = (ik.solver.settings.stiffness_scale,
-                                              ik.solver.settings.load_scale)
+        after = then(ros, sim, ik, truth_rec) if then is not None else None
     finally:
         ros.shutdown()
     tips = [(stamp_seconds(m.header.stamp),
              np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z]))
             for m in truth_rec.messages()]
+    statuses = [(stamp_seconds(m.header.stamp), s.level, s.message, key_values(s))
+                for m in diagnostics.messages() for s in m.status if s.name.endswith('ik_node')]
     runs = []
     for goal, start in windows:
         sel = [(t - start, float(np.linalg.norm(p[:len(goal)] - np.asarray(goal))))
                for t, p in tips if start <= t <= start + hold]
         runs.append((np.array([t for t, _ in sel]), np.array([e for _, e in sel])))
-    return runs, counts[-1]
+    return {'runs': runs, 'values': statuses[-1][3], 'tips': tips, 'statuses': statuses,
+            'then': after}
 
 
 def _settled_after(times, errors, bound) -> float:
@@ -114,7 +115,12 @@ def test_mismatched_arm_every_goal_within_half_a_millimetre_in_3_s_and_the_fit_l
     And the model scales ik_node fitted from the settled goals are the truth's within 2 %;
     switching the closed loop off forgets them (the open loop is the profile's model).
     """
-    runs, values = _run(tmp_path, MISMATCH, hold=5.0, switch_off=True)
+    def switch_off(ros, sim, ik, truth_rec):
+        ik.set_parameters([Parameter('closed_loop', value=False)])
+        return (ik.solver.settings.stiffness_scale, ik.solver.settings.load_scale)
+
+    result = _run(tmp_path, MISMATCH, hold=5.0, then=switch_off)
+    runs, values = result['runs'], result['values']
     settle = [_settled_after(t, e, REACHED) for t, e in runs]
     final = [float(e[-1]) for _, e in runs]
     print(f'\nlockstep nodes, mismatched arm: final {np.round(np.array(final) * 1e3, 3)} mm, '
@@ -124,13 +130,13 @@ def test_mismatched_arm_every_goal_within_half_a_millimetre_in_3_s_and_the_fit_l
     scales = [float(v) for v in values['model_scales'].strip('[]').split(',')]
     np.testing.assert_allclose(scales, [MISMATCH['stiffness_scale'], MISMATCH['load_scale']],
                                rtol=0.02)
-    assert values['scales_after_off'] == (1.0, 1.0)
+    assert result['then'] == (1.0, 1.0)
 
 
 @pytest.mark.timeout(300)
 def test_truth_is_the_model_every_goal_within_0_2_mm(tmp_path):
     """Truth = model: the mean error over each goal's last 0.5 s of 3 s within 0.2 mm."""
-    runs, _ = _run(tmp_path, {'stiffness_scale': 1.0}, hold=3.0)
+    runs = _run(tmp_path, {'stiffness_scale': 1.0}, hold=3.0)['runs']
     means = [float(np.mean(e[t >= t[-1] - 0.5])) for t, e in runs]
     print(f'\nlockstep nodes, truth = model: mean error over the last 0.5 s '
           f'{np.round(np.array(means) * 1e3, 3)} mm')
@@ -155,7 +161,7 @@ def test_3d_robots_closed_loop_within_half_a_millimetre(tmp_path, robot, stiffne
     from test_closed_loop import _chamber_robot_goals
 
     goals = [tuple(float(v) for v in g) for g in _chamber_robot_goals(robot)]
-    runs, _ = _run(tmp_path, {'stiffness_scale': stiffness}, 4.0, robot, goals)
+    runs = _run(tmp_path, {'stiffness_scale': stiffness}, 4.0, robot, goals)['runs']
     settle = [_settled_after(t, e, REACHED) for t, e in runs]
     final = [float(e[-1]) for _, e in runs]
     print(f'\nlockstep nodes, {robot} x{stiffness}: final {np.round(np.array(final) * 1e3, 3)} '
@@ -163,3 +169,58 @@ def test_3d_robots_closed_loop_within_half_a_millimetre(tmp_path, robot, stiffne
     assert max(final) <= REACHED, final
     if robot == 'timoshenko_segment' and stiffness > 1.0:
         assert max(settle) <= 3.0, settle
+
+
+@pytest.mark.timeout(300)
+def test_a_silent_tracker_warns_and_holds_and_an_outlier_is_ignored(tmp_path):
+    """
+    Mismatched arm at its third goal: the tracker silent for 1 s, then one measurement 20 mm off.
+
+    The issue's two rows, in simulated time. Silence: WARN on /diagnostics ("silent"), the loop
+    open with the correction held: the true tip moves by no more than 1 mm from the silence's
+    start to 1 s after it ended. Outlier (stamped now, 20 mm off in x): rejected and counted,
+    the true tip's error grows by no more than 0.5 mm over the next 1.5 s.
+    """
+    from rclpy.time import Time
+
+    goal = _goals()[2]
+
+    def silence_then_outlier(ros, sim, ik, truth_rec):
+        def hold_for(seconds):
+            until = sim_time(truth_rec) + seconds
+            wait_until(lambda: sim_time(truth_rec) >= until, WALL_TIMEOUT,
+                       f'{seconds} s of simulated time')
+
+        silent = sim_time(truth_rec)
+        sim.set_parameters([Parameter('tracker', value=False)])
+        hold_for(1.0)
+        sim.set_parameters([Parameter('tracker', value=True)])
+        spoken = sim_time(truth_rec)
+        hold_for(1.0)
+        last = truth_rec.last()
+        outlier = PointStamped()
+        outlier.header.frame_id = 'softarm_base'
+        outlier.header.stamp = Time(seconds=stamp_seconds(last.header.stamp)).to_msg()
+        outlier.point.x = last.pose.position.x + 0.02
+        outlier.point.y = last.pose.position.y
+        at = sim_time(truth_rec)
+        ros.publish('tip_measurement', outlier)
+        hold_for(1.5)
+        return silent, spoken, at
+
+    result = _run(tmp_path, MISMATCH, 4.0, goals=[goal], then=silence_then_outlier)
+    silent, spoken, at = result['then']
+
+    def errors(start, end):
+        return [float(np.hypot(*(p[:2] - goal))) for t, p in result['tips'] if start <= t <= end]
+
+    warned = [message for t, level, message, _ in result['statuses']
+              if silent <= t <= spoken + 0.5 and level == DiagnosticStatus.WARN]
+    assert any('silent' in m for m in warned), warned
+    held = errors(silent, spoken + 1.0)
+    before, after = errors(at - 0.2, at), errors(at, at + 1.5)
+    print(f'\nlockstep nodes, silence: error {min(held) * 1e3:.3f}-{max(held) * 1e3:.3f} mm; '
+          f'outlier: {before[-1] * 1e3:.3f} mm before, at most {max(after) * 1e3:.3f} mm after')
+    assert max(held) - min(held) <= 1e-3, held
+    assert max(after) - before[-1] <= REACHED, (before[-1], max(after))
+    assert int(result['values'].get('outlier_measurements', 0)) >= 1, result['values']
