@@ -14,9 +14,10 @@ Truths: the true tip (``sim/tip_truth``, the simulator's own arm); the truth sec
 scales for the model fit ``ik_node`` reports.
 
 Machine condition: any. The simulation waits for the pressure loop, so a loaded machine slows
-it instead of changing it; the one thing not in lockstep is ik_node's correction solve (20-60
-ms of wall time on the idle 2-core machine, at ``time_scale`` 1 as much simulated time; the
-ROS-free lockstep loop, sim/tip_loop.py, takes 30 ms).
+it instead of changing it; the one thing not in lockstep is ik_node's correction solve (7-10 ms
+median round trip to the solver process, 18 ms worst, idle or beside two burners; at
+TIME_SCALE twice that in simulated time; the ROS-free lockstep loop, sim/tip_loop.py, takes
+30 ms). Measured, idle and beside two burners, at TIME_SCALE 2: all the tests in 82-86 s.
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ pytestmark = [pytest.mark.slow]
 
 REACHED = 0.5e-3  # m
 WALL_TIMEOUT = 120.0  # s per wait: generous for a loaded 2-core machine
+# Simulated s per wall s at most (lockstep slows it when the machine is slow). ik_node's
+# correction solves (7-10 ms of wall time) take this many times as much simulated time.
+TIME_SCALE = 2.0
 
 
 def _goals():
@@ -63,7 +67,7 @@ def _run(tmp_path, truth, hold, robot='two_segment_arm', goals=None, then=None):
                                            truth)['_path'])
     ros = RosHarness()
     try:
-        sim = ros.add(SimHardwareNode, profile=profile, lockstep=True, time_scale=1.0,
+        sim = ros.add(SimHardwareNode, profile=profile, lockstep=True, time_scale=TIME_SCALE,
                       lockstep_timeout=2.0, watchdog=30.0)
         ros.add(PressureControllerNode, profile=profile, sensor_timeout=30.0)
         ik = ros.add(IkNode, profile=profile, closed_loop=True)
@@ -119,7 +123,7 @@ def test_mismatched_arm_every_goal_within_half_a_millimetre_in_3_s_and_the_fit_l
         ik.set_parameters([Parameter('closed_loop', value=False)])
         return (ik.solver.settings.stiffness_scale, ik.solver.settings.load_scale)
 
-    result = _run(tmp_path, MISMATCH, hold=5.0, then=switch_off)
+    result = _run(tmp_path, MISMATCH, hold=4.0, then=switch_off)
     runs, values = result['runs'], result['values']
     settle = [_settled_after(t, e, REACHED) for t, e in runs]
     final = [float(e[-1]) for _, e in runs]
