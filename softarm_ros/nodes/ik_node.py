@@ -136,9 +136,8 @@ class IkNode(SoftarmNode):
                   'or chamber pressure (3-D robots) the solver may use [Pa] (safety limit)',
                   0.0, 1e6, read_only=True),
             Param('closed_loop', False, 'correct goals from tip_measurement while it comes '
-                  '(integral action in task space; off by default: its lockstep figures are '
-                  'met, the real-time ones not all yet, docs/models.md "Closed-loop tip '
-                  'control")'),
+                  '(integral action in task space, docs/models.md "Closed-loop tip control"; '
+                  'off by default: a tracker is an opt-in)'),
             Param('adapt_model', True, "closed loop, planar arm: fit the model's stiffness "
                   'and dead-load scales to the tips the goals settled at, and solve the next '
                   'goals with them', read_only=True),
