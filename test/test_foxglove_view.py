@@ -109,9 +109,17 @@ def _check_view(port, ros, tips):
     # ik_node and the view: the view must see ik_node's setpoint, published once
     ros.wait_for_subscribers('tip_goal', PointStamped, count=2, timeout=WALL_TIMEOUT)
     time.sleep(1.0)  # the view's other subscriptions match about as fast
-    ros.publish('tip_goal', goal)
-    wait_until(lambda: len(tips) > 10, WALL_TIMEOUT, 'tip_pose')
-    got = asyncio.run(_watch(port, ['/softarm/scene', '/softarm/chambers'], 20, WALL_TIMEOUT))
+    # ... but not always: in a fresh-clone CI run (two test workers) ik_node published its one
+    # setpoint before it had matched the view's subscription, and the view never saw one. The
+    # goal is idempotent, so it is sent again (at most twice more) until the view shows the
+    # setpoint, as ros_harness.call re-sends an idempotent request.
+    for _ in range(3):
+        ros.publish('tip_goal', goal)
+        wait_until(lambda: len(tips) > 10, WALL_TIMEOUT, 'tip_pose')
+        got = asyncio.run(_watch(port, ['/softarm/scene', '/softarm/chambers'], 20,
+                                 WALL_TIMEOUT))
+        if got['/softarm/chambers'] and got['/softarm/chambers'][-1]['setpoint'] is not None:
+            break
     scenes, chambers = got['/softarm/scene'], got['/softarm/chambers']
     assert len(scenes) >= 20 and len(chambers) >= 20
     recorded = {(m.header.stamp.sec, m.header.stamp.nanosec): m.pose.position
