@@ -229,7 +229,8 @@ class CorrectedGoal:
     measurement and returns a new target to solve when the correction moved it by
     ``resolve_step`` [m] or more, at most once per ``resolve_period`` [s of measurement time]
     (bounded solver work); :meth:`stale` says the tracker fell silent for ``timeout`` s (the
-    correction is then held).
+    correction is then held); :meth:`settled_tip` gives the tip a settled goal leaves (the
+    sample of the model's scale fit, :mod:`softarm_ros.ik.scale_fit`).
 
     The pending move (module doc) is predicted, not measured: the model's tip follows the
     commanded one as the actuators' step response does (the pressure loop and the elastomer
